@@ -1,0 +1,30 @@
+"""Typed exceptions of the library; only the CLI turns them into one-line messages and exit codes."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class SgmosError(Exception):
+    """Base class of every expected error (bad input, refused store, bad checkpoint)."""
+
+
+class InputError(SgmosError):
+    """A user-supplied file or folder is missing or malformed: names the path and the problem."""
+
+    def __init__(self, path: str | Path | None, problem: str) -> None:
+        self.path = None if path is None else Path(path)
+        self.problem = problem
+        super().__init__(f"{self.path}: {problem}" if self.path is not None else problem)
+
+
+class ConfigError(SgmosError):
+    """An option or configuration value is invalid (unknown sensor, bad range, ...)."""
+
+
+class StoreError(InputError):
+    """A sequence store cannot be opened, written or resumed as asked."""
+
+
+class CheckpointError(InputError):
+    """A checkpoint is unreadable, untrusted, of an unknown version or missing keys."""

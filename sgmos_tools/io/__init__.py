@@ -1,0 +1,1 @@
+"""Readers and writers of LiDAR data formats; each reader has a writer beside it."""

@@ -1,0 +1,64 @@
+"""Spherical range-image projection (method.md section 2): one formula, numba and torch backends."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError
+from ..sensors import Sensor
+
+
+@dataclass(frozen=True)
+class Projection:
+    """A scan as a range image.
+
+    image: (5, H, W) float32 range, x, y, z, intensity; empty pixels have range -1 and zeros elsewhere.
+    index: (H, W) int32 index of the point that won each pixel, -1 when empty.
+    row, col: (N,) int32 pixel of every point (winner or not), -1 for invalid points (NaN, Inf, zero range).
+    """
+
+    image: np.ndarray
+    index: np.ndarray
+    row: np.ndarray
+    col: np.ndarray
+
+    @property
+    def valid_mask(self) -> np.ndarray:
+        """(H, W) bool: pixels some point hit."""
+        return self.index >= 0
+
+
+def project(points: np.ndarray, sensor: Sensor) -> Projection:
+    """Project an (N, 4) float32 scan (x, y, z, intensity) into the sensor's range image (numba, CPU)."""
+    pts = np.asarray(points)
+    if pts.ndim != 2 or pts.shape[1] < 4:
+        raise InputError(None, f"points must have shape (N, 4), got {pts.shape}")
+    pts = np.ascontiguousarray(pts[:, :4], dtype=np.float32)
+    from .numba_kernel import project_kernel
+
+    H, W = sensor.H, sensor.W
+    image = np.zeros((5, H, W), dtype=np.float32)
+    image[0] = -1.0
+    index = np.full((H, W), -1, dtype=np.int32)
+    n = pts.shape[0]
+    row = np.empty(n, dtype=np.int32)
+    col = np.empty(n, dtype=np.int32)
+    project_kernel(
+        pts,
+        sensor.fov_up_rad,
+        sensor.fov_down_rad,
+        H,
+        W,
+        float(sensor.min_range),
+        float(sensor.max_range),
+        image,
+        index,
+        row,
+        col,
+    )
+    return Projection(image, index, row, col)
+
+
+__all__ = ["Projection", "project"]
