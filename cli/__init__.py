@@ -1,0 +1,1 @@
+"""The `sgmos-tools` command line (installed as ``sgmos_tools.cli``): thin Typer commands over pipelines."""

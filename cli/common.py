@@ -1,0 +1,67 @@
+"""What every command shares: option types that mean the same everywhere, error handling, consoles."""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+from pathlib import Path
+from typing import Annotated, Any, TypeVar
+
+import typer
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+SensorOpt = Annotated[
+    str,
+    typer.Option(
+        "--sensor",
+        help="Sensor preset (hdl64, hdl64-512, vlp16, vlp32, os1-64, os1-128) or a .toml/.yaml sensor file.",
+        show_default=True,
+    ),
+]
+OptionalSensorOpt = Annotated[
+    str | None,
+    typer.Option("--sensor", help="Sensor preset or .toml/.yaml file; default: the store's or checkpoint's sensor."),
+]
+ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite existing output written with other parameters.")]
+JsonOpt = Annotated[bool, typer.Option("--json", help="Print machine-readable JSON instead of tables.")]
+DeviceOpt = Annotated[
+    str, typer.Option("--device", help="Torch device: auto (CUDA when present), cpu, cuda or cuda:N.")
+]
+QuietOpt = Annotated[bool, typer.Option("--quiet", "-q", help="No progress bars.")]
+StoreArg = Annotated[Path, typer.Argument(help="A sequence store written by `sgmos-tools preprocess`.")]
+
+
+def stderr_console() -> Any:
+    from rich.console import Console
+
+    return Console(stderr=True)
+
+
+def stdout_console() -> Any:
+    from rich.console import Console
+
+    return Console()
+
+
+def fail(message: str, code: int = 2) -> typer.Exit:
+    """Print a one-line error to stderr and return the Exit to raise."""
+    stderr_console().print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
+    return typer.Exit(code)
+
+
+def guarded(fn: F) -> F:
+    """Turn the library's expected errors into one line on stderr and exit code 2 (no traceback)."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        from sgmos_tools.errors import SgmosError
+
+        try:
+            return fn(*args, **kwargs)
+        except SgmosError as e:
+            raise fail(str(e)) from None
+        except KeyboardInterrupt:
+            raise fail("interrupted; run the same command again to resume", 130) from None
+
+    return wrapper  # type: ignore[return-value]
