@@ -39,6 +39,7 @@ def open_sources(
     topic: str | None = None,
     frames: slice | None = None,
     time_source: str = "header",
+    poses_topic: str | None = None,
 ) -> list[ScanSource]:
     """The sources an input path holds: one per KITTI sequence, one per log."""
     path = Path(path)
@@ -51,6 +52,8 @@ def open_sources(
         raise InputError(path, "is already a sequence store; give the raw data to preprocess")
     if sequences:
         raise InputError(path, "--sequence applies to KITTI dataset roots only")
+    if kind == "kitti" and poses_topic:
+        raise InputError(path, "--poses-topic applies to logs only")
     from .logs import open_log
 
-    return [open_log(path, kind=kind, topic=topic, frames=frames, time_source=time_source)]
+    return [open_log(path, kind=kind, topic=topic, frames=frames, time_source=time_source, poses_topic=poses_topic)]

@@ -14,7 +14,7 @@ _ops = tuple(numba.njit(cache=True)(f) if isinstance(f, types.FunctionType) else
 _pixel = numba.njit(cache=True)(make_spherical_pixel(*_ops))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def project_kernel(
     points: np.ndarray,
     fov_up: float,

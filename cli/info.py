@@ -1,0 +1,46 @@
+"""`sgmos-tools info`: what a store or a log holds."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from .common import JsonOpt, guarded, stdout_console
+
+
+@guarded
+def info(
+    path: Annotated[
+        Path, typer.Argument(help="A sequence store, or a log (.mcap, ROS 2 bag, .bag) to list its topics.")
+    ],
+    json: JsonOpt = False,
+) -> None:
+    """Print a store's manifest and statistics, or a log's topics, types, counts and time range.
+
+    [bold]Examples[/]
+
+      sgmos-tools info stores/08
+      sgmos-tools info drive.mcap --json
+    """
+    from sgmos_tools.pipelines.info import describe
+
+    data = describe(path)
+    console = stdout_console()
+    if json:
+        import json as _json
+
+        typer.echo(_json.dumps(data, indent=1, default=str))
+        return
+    from rich.pretty import Pretty
+    from rich.table import Table
+
+    table = Table(title=f"{data.get('kind')}: {path}", show_header=False, show_edge=False)
+    table.add_column("key", style="bold")
+    table.add_column("value")
+    for key, value in data.items():
+        if key in {"kind"}:
+            continue
+        table.add_row(key, Pretty(value) if isinstance(value, dict | list) else str(value))
+    console.print(table)

@@ -1,0 +1,93 @@
+"""`sgmos-tools preprocess`: raw LiDAR data -> a sequence store."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from .common import ForceOpt, QuietOpt, SensorOpt, guarded, stderr_console
+
+
+@guarded
+def preprocess(
+    input: Annotated[
+        Path,
+        typer.Argument(help="KITTI sequence folder or dataset root, .mcap, ROS 2 bag folder / .db3, or ROS 1 .bag."),
+    ],
+    out: Annotated[
+        Path, typer.Option("--out", "-o", help="Store folder to write (one sub-folder per sequence when several).")
+    ],
+    sensor: SensorOpt = "hdl64",
+    poses: Annotated[
+        str,
+        typer.Option(
+            help="auto (dataset poses if any, else KISS-ICP), kiss-icp, dataset, or a KITTI pose file (LiDAR frame)."
+        ),
+    ] = "auto",
+    sequence: Annotated[
+        list[str] | None, typer.Option("--sequence", help="Sequence of a KITTI dataset root (repeatable).")
+    ] = None,
+    topic: Annotated[str | None, typer.Option(help="PointCloud2 topic of a log (default: the only one).")] = None,
+    poses_topic: Annotated[
+        str | None, typer.Option("--poses-topic", help="Take poses from this /tf or odometry topic of a log.")
+    ] = None,
+    time: Annotated[
+        str, typer.Option("--time", help="Scan time from the message header ('header') or the log time ('log').")
+    ] = "header",
+    frames: Annotated[str | None, typer.Option(help="Only scans A:B (Python slice of the scan list).")] = None,
+    workers: Annotated[int, typer.Option(help="Projection threads.")] = 1,
+    force: ForceOpt = False,
+    quiet: QuietOpt = False,
+) -> None:
+    """Project every scan into a range image and store it with poses, times and labels.
+
+    [bold]Examples[/]
+
+      sgmos-tools preprocess data/semantickitti --sequence 08 --out stores/08
+      sgmos-tools preprocess drive.mcap --topic /points --sensor os1-64 --out stores/drive
+    """
+    from sgmos_tools.pipelines.preprocess import preprocess_input
+    from sgmos_tools.pipelines.progress import RichProgress
+
+    console = stderr_console()
+    results = preprocess_input(
+        input,
+        out,
+        sensor=sensor,
+        poses=poses,
+        sequences=sequence,
+        topic=topic,
+        poses_topic=poses_topic,
+        time_source=time,
+        frames=frames,
+        workers=workers,
+        force=force,
+        progress=RichProgress(console, disable=quiet),
+    )
+    from rich.table import Table
+
+    table = Table(title="preprocess", show_edge=False)
+    for col in ("store", "scans", "points", "resumed", "poses", "seconds", "scans/s"):
+        table.add_column(col, justify="right" if col not in {"store", "poses"} else "left")
+    for r in results:
+        table.add_row(
+            str(r.store.root),
+            str(r.scans),
+            f"{r.points:,}",
+            str(r.skipped),
+            r.poses_source,
+            f"{r.seconds:.1f}",
+            f"{r.scans / max(r.seconds, 1e-9):.1f}",
+        )
+    console.print(table)
+    for r in results:
+        for key, d in r.drift.items():
+            console.print(
+                f"{r.store.root.name}: {key} drift against dataset poses: mean {d['mean_m']:.3f} m, "
+                f"final {d['final_m']:.3f} m over {d['path_length_m']:.1f} m ({d['final_percent']:.2f} %), "
+                f"{d['per_frame_m']:.4f} m/frame"
+            )
+        for w in r.warnings:
+            console.print(f"[yellow]warning:[/] {w}")

@@ -1,0 +1,267 @@
+"""preprocess: a scan source -> a sequence store (range images, index maps, points, labels, poses, times)."""
+
+from __future__ import annotations
+
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sgmos_tools.errors import ConfigError, InputError
+from sgmos_tools.io.kitti import read_poses
+from sgmos_tools.io.source import Scan, ScanSource
+from sgmos_tools.projection import Projection, project
+from sgmos_tools.sensors import Sensor
+from sgmos_tools.store import ScanRecord, SequenceStore, StoreWriter
+
+from .progress import NullProgress, Progress
+
+
+@dataclass
+class PreprocessResult:
+    store: SequenceStore
+    scans: int
+    points: int
+    skipped: int
+    seconds: float
+    poses_source: str
+    drift: dict[str, Any] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+
+
+class _Stats:
+    """Running per-channel sums over valid pixels, for the sequence's own normalisation statistics."""
+
+    def __init__(self) -> None:
+        self.n = 0
+        self.s = np.zeros(5)
+        self.ss = np.zeros(5)
+
+    def add(self, image: np.ndarray) -> None:
+        valid = image[0] > 0
+        vals = image[:, valid].astype(np.float64)
+        self.n += vals.shape[1]
+        self.s += vals.sum(axis=1)
+        self.ss += (vals * vals).sum(axis=1)
+
+    def result(self) -> dict[str, list[float]] | None:
+        if self.n == 0:
+            return None
+        mean = self.s / self.n
+        std = np.sqrt(np.maximum(self.ss / self.n - mean * mean, 1e-12))
+        return {"means": mean.round(4).tolist(), "stds": std.round(4).tolist(), "pixels": int(self.n)}
+
+
+def _poses_source_name(poses: str, source: ScanSource) -> str:
+    if poses == "auto":
+        return "dataset" if source.dataset_poses() is not None else "kiss-icp"
+    return poses
+
+
+def _load_pose_file(path: Path, n: int) -> np.ndarray:
+    p = read_poses(path)
+    if p.shape[0] < n:
+        raise InputError(path, f"has {p.shape[0]} poses for {n} scans")
+    return p[:n]
+
+
+def preprocess_source(
+    source: ScanSource,
+    out: str | Path,
+    sensor: Sensor,
+    *,
+    poses: str = "auto",
+    force: bool = False,
+    workers: int = 1,
+    kitti_correction: bool | None = None,
+    progress: Progress | None = None,
+) -> PreprocessResult:
+    """Project every scan of ``source`` into a store at ``out``; poses by ``poses``.
+
+    ``poses``: 'auto' (the dataset's when present, else KISS-ICP), 'kiss-icp', 'dataset', or a KITTI pose file
+    (LiDAR frame). A second run with the same parameters resumes, skipping completed scans.
+    """
+    progress = progress or NullProgress()
+    t0 = time.perf_counter()
+    poses_source = _poses_source_name(poses, source)
+    dataset_poses = source.dataset_poses()
+    if poses_source == "dataset" and dataset_poses is None:
+        raise InputError(source.path, "has no poses (poses.txt + calib.txt); use --poses kiss-icp or a pose file")
+    if poses_source not in {"dataset", "kiss-icp"} and not Path(poses_source).is_file():
+        raise InputError(poses_source, "pose file not found (or give kiss-icp / dataset)")
+    file_poses = None
+    if poses_source not in {"dataset", "kiss-icp"}:
+        file_poses = _load_pose_file(Path(poses_source), len(source))
+    if kitti_correction is None:
+        kitti_correction = source.kind == "kitti"
+    if workers < 1:
+        raise ConfigError("--workers must be at least 1")
+
+    points_ref = source.points_ref
+    params = {"source": source.describe(), "poses": poses_source}
+    writer = StoreWriter(out, sensor=sensor, params=params, force=force, points_ref=points_ref)
+
+    run_icp = poses_source == "kiss-icp" or dataset_poses is not None
+    odom = None
+    if run_icp:
+        from sgmos_tools.odometry import KissOdometry
+
+        odom = KissOdometry(sensor, kitti_correction=kitti_correction)
+        odom_plain = (
+            KissOdometry(sensor, kitti_correction=False) if kitti_correction and dataset_poses is not None else None
+        )
+    records: list[ScanRecord] = []
+    times: list[float] = []
+    stats = _Stats()
+    skipped = 0
+    total_points = 0
+    has_point_times = False
+    warnings: list[str] = []
+
+    def project_scan(scan: Scan) -> tuple[Scan, Projection | None, bool]:
+        done = writer.is_done(scan.name)
+        if done:
+            return scan, None, True
+        return scan, project(scan.points, sensor), False
+
+    pool = ThreadPoolExecutor(max_workers=workers) if workers > 1 else None
+    try:
+        with progress.task("preprocess", total=len(source)) as bar:
+            scans_iter = iter(source)
+            if pool is not None:
+                scans_iter = _bounded_map(pool, project_scan, scans_iter, 2 * workers)
+            else:
+                scans_iter = map(project_scan, scans_iter)
+            for scan, proj, done in scans_iter:
+                n = scan.points.shape[0]
+                if scan.labels is not None and scan.labels.shape[0] != n:
+                    raise InputError(source.path, f"scan {scan.name}: {scan.labels.shape[0]} labels for {n} points")
+                if scan.point_times is not None:
+                    has_point_times = True
+                if done:
+                    skipped += 1
+                    image = np.load(writer.root / "range" / f"{scan.name}.npy")
+                else:
+                    assert proj is not None
+                    writer.write_scan(
+                        scan.name,
+                        points=scan.points,
+                        image=proj.image,
+                        index=proj.index,
+                        row=proj.row,
+                        col=proj.col,
+                        labels=scan.labels,
+                        point_times=scan.point_times,
+                    )
+                    image = proj.image
+                stats.add(image)
+                if odom is not None:
+                    odom.register(scan.points, scan.point_times)
+                    if odom_plain is not None:
+                        odom_plain.register(scan.points, scan.point_times)
+                records.append(ScanRecord(scan.name, n))
+                times.append(scan.stamp)
+                total_points += n
+                bar.advance()
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=False, cancel_futures=True)
+
+    if not records:
+        raise InputError(source.path, "holds no scans")
+    if poses_source == "dataset":
+        final_poses = dataset_poses
+    elif poses_source == "kiss-icp":
+        final_poses = np.asarray(odom.poses)
+    else:
+        final_poses = file_poses
+    drift_report: dict[str, Any] = {}
+    if dataset_poses is not None and odom is not None:
+        from sgmos_tools.odometry import drift
+
+        drift_report["kiss_icp"] = drift(np.asarray(odom.poses), dataset_poses).as_dict()
+        drift_report["kiss_icp"]["kitti_correction"] = bool(kitti_correction)
+        if odom_plain is not None:
+            drift_report["kiss_icp_uncorrected"] = drift(np.asarray(odom_plain.poses), dataset_poses).as_dict()
+    store = writer.finalize(
+        records,
+        poses=final_poses,
+        times=np.asarray(times),
+        poses_source=poses_source,
+        has_labels=source.has_labels,
+        has_point_times=has_point_times,
+        stats=stats.result(),
+        extra={"drift": drift_report} if drift_report else None,
+    )
+    return PreprocessResult(
+        store, len(records), total_points, skipped, time.perf_counter() - t0, poses_source, drift_report, warnings
+    )
+
+
+def _bounded_map(pool: ThreadPoolExecutor, fn: Any, items: Any, depth: int) -> Any:
+    """pool.map that keeps at most ``depth`` items in flight, so a long log is never read ahead whole."""
+    from collections import deque
+
+    queue: deque = deque()
+    for item in items:
+        queue.append(pool.submit(fn, item))
+        if len(queue) >= depth:
+            yield queue.popleft().result()
+    while queue:
+        yield queue.popleft().result()
+
+
+def preprocess_input(
+    input: str | Path,
+    out: str | Path,
+    *,
+    sensor: str | Sensor = "hdl64",
+    poses: str = "auto",
+    sequences: list[str] | None = None,
+    topic: str | None = None,
+    poses_topic: str | None = None,
+    time_source: str = "header",
+    frames: str | None = None,
+    workers: int = 1,
+    force: bool = False,
+    progress: Progress | None = None,
+) -> list[PreprocessResult]:
+    """Preprocess every sequence an input path holds; several sequences go to ``out/<sequence>``."""
+    from sgmos_tools.io.detect import open_sources
+    from sgmos_tools.sensors import get_sensor
+
+    sensor_obj = get_sensor(sensor)
+    sources = open_sources(
+        Path(input),
+        sequences=sequences,
+        topic=topic,
+        frames=parse_frames(frames),
+        time_source=time_source,
+        poses_topic=poses_topic,
+    )
+    if poses_topic is not None and poses == "auto":
+        poses = "dataset"  # the log source serves the topic's poses as its dataset poses
+    results = []
+    for src in sources:
+        target = Path(out) if len(sources) == 1 else Path(out) / getattr(src, "sequence", src.path.stem)
+        results.append(
+            preprocess_source(src, target, sensor_obj, poses=poses, force=force, workers=workers, progress=progress)
+        )
+    return results
+
+
+def parse_frames(frames: str | None) -> slice | None:
+    """'A:B' (either side optional) -> slice; None -> None."""
+    if frames is None:
+        return None
+    parts = frames.split(":")
+    if len(parts) != 2:
+        raise ConfigError(f"--frames must look like A:B, got {frames!r}")
+    try:
+        a, b = (int(p) if p.strip() else None for p in parts)
+    except ValueError:
+        raise ConfigError(f"--frames must look like A:B with integers, got {frames!r}") from None
+    return slice(a, b)
