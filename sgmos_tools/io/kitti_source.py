@@ -37,6 +37,20 @@ class KittiSequence:
         # Ground truth counts only when every scan has it (SemanticKITTI test sequences have none).
         self._has_labels = label_dir.is_dir() and all(f.is_file() for f in self._label_files)
         self._frames = frames
+        self._check_sizes()
+
+    def _check_sizes(self) -> None:
+        """Catch truncated scans and label files of the wrong length before anything is written."""
+        for i, f in enumerate(self.files):
+            size = f.stat().st_size
+            if size % 16:
+                raise InputError(f, f"size {size} bytes is not a multiple of 16 (float32 x, y, z, intensity)")
+            if self._has_labels:
+                lsize = self._label_files[i].stat().st_size
+                if lsize != size // 4:
+                    raise InputError(
+                        self._label_files[i], f"has {lsize / 4:g} labels but the scan has {size // 16} points"
+                    )
 
     def __len__(self) -> int:
         return len(self.files)
