@@ -1,0 +1,87 @@
+"""Back-projection and kNN vote over the range image (method.md section 7), in torch on any device.
+
+Every point of the scan, winner of its pixel or not, looks at the S x S window of the range image around its pixel:
+distance = |neighbour range - point range| times (1 - Gaussian(sigma), normalised to sum 1); empty pixels and rows
+outside the image are infinitely far (columns wrap: the image spans 360 degrees); the centre pixel counts at the
+point's own range (as in the RangeNet++ / SalsaNext post-processing). The k nearest vote, those farther than the
+cutoff do not; the point takes the majority class among 1..n_classes-1 (ties: the lower class; no vote: class 1),
+so class 0 never comes out. Points are processed in chunks so memory stays bounded.
+"""
+
+from __future__ import annotations
+
+import torch
+
+CHUNK = 1 << 16
+
+
+def gaussian_window(size: int, sigma: float, device: torch.device | str = "cpu") -> torch.Tensor:
+    """(size * size,) 2D Gaussian normalised to sum 1, row-major."""
+    ax = torch.arange(size, dtype=torch.float64, device=device) - (size - 1) / 2
+    g = torch.exp(-(ax[:, None] ** 2 + ax[None, :] ** 2) / (2 * sigma * sigma))
+    return (g / g.sum()).reshape(-1)
+
+
+def knn_vote(
+    range_image: torch.Tensor,
+    pred: torch.Tensor,
+    point_range: torch.Tensor,
+    row: torch.Tensor,
+    col: torch.Tensor,
+    *,
+    k: int = 5,
+    size: int = 5,
+    sigma: float = 1.0,
+    cutoff: float = 1.0,
+    n_classes: int = 3,
+    chunk: int = CHUNK,
+) -> torch.Tensor:
+    """Per-point classes (N,) long from the per-pixel prediction ``pred`` (H, W) long.
+
+    range_image (H, W): range per pixel, <= 0 where empty. point_range, row, col (N,): every point's own range
+    and pixel (row -1: an invalid point, given class 1). cutoff <= 0 disables the cutoff.
+    """
+    if size % 2 != 1 or size < 1:
+        raise ValueError(f"window size must be odd, got {size}")
+    if not 1 <= k <= size * size:
+        raise ValueError(f"k must be in 1..{size * size}, got {k}")
+    if n_classes < 2:
+        raise ValueError("need at least 2 classes (0 is never predicted)")
+    H, W = range_image.shape
+    dev = range_image.device
+    rng = range_image.to(torch.float32).reshape(-1)
+    rng = torch.where(rng > 0, rng, torch.full_like(rng, torch.inf))
+    cls = pred.to(device=dev, dtype=torch.long).reshape(-1).clamp(0, n_classes - 1)
+    half = size // 2
+    d = torch.arange(-half, half + 1, device=dev)
+    dr = d.repeat_interleave(size)
+    dc = d.repeat(size)
+    centre = (size * size) // 2
+    weight = (1.0 - gaussian_window(size, sigma, dev)).to(torch.float32)
+    point_range = point_range.to(device=dev, dtype=torch.float32)
+    row = row.to(device=dev, dtype=torch.long)
+    col = col.to(device=dev, dtype=torch.long)
+    n = point_range.shape[0]
+    out = torch.ones(n, dtype=torch.long, device=dev)
+    for s in range(0, n, chunk):
+        r, c, pr = row[s : s + chunk], col[s : s + chunk], point_range[s : s + chunk]
+        ok = r >= 0
+        rr = r[:, None] + dr[None, :]
+        cc = (c[:, None] + dc[None, :]) % W
+        inside = (rr >= 0) & (rr < H)
+        flat = rr.clamp(0, H - 1) * W + cc
+        nr = torch.where(inside, rng[flat], torch.inf)
+        nr[:, centre] = pr
+        dist = (nr - pr[:, None]).abs() * weight[None, :]
+        dist = torch.where(torch.isfinite(nr), dist, torch.inf)
+        dist_k, pick = torch.sort(dist, dim=1, stable=True)
+        dist_k, pick = dist_k[:, :k], pick[:, :k]
+        votes = torch.isfinite(dist_k)
+        if cutoff > 0:
+            votes &= dist_k <= cutoff
+        voted = torch.gather(cls[flat], 1, pick)
+        counts = torch.zeros(r.shape[0], n_classes, dtype=torch.float32, device=dev)
+        counts.scatter_add_(1, voted, votes.to(torch.float32))
+        best = counts[:, 1:].argmax(dim=1) + 1
+        out[s : s + chunk] = torch.where(ok, best, 1)
+    return out
