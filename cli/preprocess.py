@@ -37,7 +37,7 @@ def preprocess(
         str, typer.Option("--time", help="Scan time from the message header ('header') or the log time ('log').")
     ] = "header",
     frames: Annotated[str | None, typer.Option(help="Only scans A:B (Python slice of the scan list).")] = None,
-    workers: Annotated[int, typer.Option(help="Projection threads.")] = 1,
+    workers: Annotated[int, typer.Option(help="Projection threads (0: all cores).")] = 0,
     force: ForceOpt = False,
     quiet: QuietOpt = False,
 ) -> None:

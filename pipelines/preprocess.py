@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import time
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -75,7 +74,7 @@ def preprocess_source(
     *,
     poses: str = "auto",
     force: bool = False,
-    workers: int = 1,
+    workers: int = 0,
     kitti_correction: bool | None = None,
     progress: Progress | None = None,
 ) -> PreprocessResult:
@@ -97,8 +96,12 @@ def preprocess_source(
         file_poses = _load_pose_file(Path(poses_source), len(source))
     if kitti_correction is None:
         kitti_correction = source.kind == "kitti"
-    if workers < 1:
-        raise ConfigError("--workers must be at least 1")
+    if workers < 0:
+        raise ConfigError("--workers must be 0 (all cores) or more")
+    if workers:
+        import numba
+
+        numba.set_num_threads(min(workers, numba.config.NUMBA_NUM_THREADS))
 
     points_ref = source.points_ref
     params = {"source": source.describe(), "poses": poses_source}
@@ -127,48 +130,38 @@ def preprocess_source(
             return scan, None, True
         return scan, project(scan.points, sensor), False
 
-    pool = ThreadPoolExecutor(max_workers=workers) if workers > 1 else None
-    try:
-        with progress.task("preprocess", total=len(source)) as bar:
-            scans_iter = iter(source)
-            if pool is not None:
-                scans_iter = _bounded_map(pool, project_scan, scans_iter, 2 * workers)
+    with progress.task("preprocess", total=len(source)) as bar:
+        for scan, proj, done in map(project_scan, source):
+            n = scan.points.shape[0]
+            if scan.labels is not None and scan.labels.shape[0] != n:
+                raise InputError(source.path, f"scan {scan.name}: {scan.labels.shape[0]} labels for {n} points")
+            if scan.point_times is not None:
+                has_point_times = True
+            if done:
+                skipped += 1
+                image = np.load(writer.root / "range" / f"{scan.name}.npy")
             else:
-                scans_iter = map(project_scan, scans_iter)
-            for scan, proj, done in scans_iter:
-                n = scan.points.shape[0]
-                if scan.labels is not None and scan.labels.shape[0] != n:
-                    raise InputError(source.path, f"scan {scan.name}: {scan.labels.shape[0]} labels for {n} points")
-                if scan.point_times is not None:
-                    has_point_times = True
-                if done:
-                    skipped += 1
-                    image = np.load(writer.root / "range" / f"{scan.name}.npy")
-                else:
-                    assert proj is not None
-                    writer.write_scan(
-                        scan.name,
-                        points=scan.points,
-                        image=proj.image,
-                        index=proj.index,
-                        row=proj.row,
-                        col=proj.col,
-                        labels=scan.labels,
-                        point_times=scan.point_times,
-                    )
-                    image = proj.image
-                stats.add(image)
-                if odom is not None:
-                    odom.register(scan.points, scan.point_times)
-                    if odom_plain is not None:
-                        odom_plain.register(scan.points, scan.point_times)
-                records.append(ScanRecord(scan.name, n))
-                times.append(scan.stamp)
-                total_points += n
-                bar.advance()
-    finally:
-        if pool is not None:
-            pool.shutdown(wait=False, cancel_futures=True)
+                assert proj is not None
+                writer.write_scan(
+                    scan.name,
+                    points=scan.points,
+                    image=proj.image,
+                    index=proj.index,
+                    row=proj.row,
+                    col=proj.col,
+                    labels=scan.labels,
+                    point_times=scan.point_times,
+                )
+                image = proj.image
+            stats.add(image)
+            if odom is not None:
+                odom.register(scan.points, scan.point_times)
+                if odom_plain is not None:
+                    odom_plain.register(scan.points, scan.point_times)
+            records.append(ScanRecord(scan.name, n))
+            times.append(scan.stamp)
+            total_points += n
+            bar.advance()
 
     if not records:
         raise InputError(source.path, "holds no scans")
@@ -201,19 +194,6 @@ def preprocess_source(
     )
 
 
-def _bounded_map(pool: ThreadPoolExecutor, fn: Any, items: Any, depth: int) -> Any:
-    """pool.map that keeps at most ``depth`` items in flight, so a long log is never read ahead whole."""
-    from collections import deque
-
-    queue: deque = deque()
-    for item in items:
-        queue.append(pool.submit(fn, item))
-        if len(queue) >= depth:
-            yield queue.popleft().result()
-    while queue:
-        yield queue.popleft().result()
-
-
 def preprocess_input(
     input: str | Path,
     out: str | Path,
@@ -225,7 +205,7 @@ def preprocess_input(
     poses_topic: str | None = None,
     time_source: str = "header",
     frames: str | None = None,
-    workers: int = 1,
+    workers: int = 0,
     force: bool = False,
     progress: Progress | None = None,
 ) -> list[PreprocessResult]:
