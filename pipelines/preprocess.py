@@ -76,12 +76,14 @@ def preprocess_source(
     force: bool = False,
     workers: int = 0,
     kitti_correction: bool | None = None,
+    report_drift: bool = True,
     progress: Progress | None = None,
 ) -> PreprocessResult:
     """Project every scan of ``source`` into a store at ``out``; poses by ``poses``.
 
     ``poses``: 'auto' (the dataset's when present, else KISS-ICP), 'kiss-icp', 'dataset', or a KITTI pose file
-    (LiDAR frame). A second run with the same parameters resumes, skipping completed scans.
+    (LiDAR frame). A second run with the same parameters resumes, skipping completed scans. With dataset poses,
+    KISS-ICP also runs to report its drift against them unless ``report_drift`` is false.
     """
     progress = progress or NullProgress()
     t0 = time.perf_counter()
@@ -107,7 +109,7 @@ def preprocess_source(
     params = {"source": source.describe(), "poses": poses_source}
     writer = StoreWriter(out, sensor=sensor, params=params, force=force, points_ref=points_ref)
 
-    run_icp = poses_source == "kiss-icp" or dataset_poses is not None
+    run_icp = poses_source == "kiss-icp" or (report_drift and dataset_poses is not None)
     odom = None
     if run_icp:
         from sgmos_tools.odometry import KissOdometry
@@ -172,7 +174,7 @@ def preprocess_source(
     else:
         final_poses = file_poses
     drift_report: dict[str, Any] = {}
-    if dataset_poses is not None and odom is not None:
+    if report_drift and dataset_poses is not None and odom is not None:
         from sgmos_tools.odometry import drift
 
         drift_report["kiss_icp"] = drift(np.asarray(odom.poses), dataset_poses).as_dict()
