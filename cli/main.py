@@ -6,7 +6,7 @@ from typing import Annotated
 
 import typer
 
-from . import info, preprocess
+from . import info, preprocess, run
 
 app = typer.Typer(
     name="sgmos-tools",
@@ -27,6 +27,7 @@ DATA, MODEL, MAP = "Data", "Segmentation", "Maps"
 
 app.command("preprocess", rich_help_panel=DATA)(preprocess.preprocess)
 app.command("info", rich_help_panel=DATA)(info.info)
+app.command("run", rich_help_panel=DATA)(run.run)
 
 
 def _version(value: bool) -> None:

@@ -1,0 +1,103 @@
+"""`sgmos-tools run`: raw LiDAR data to moving labels and a static map in one command."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from .common import DeviceOpt, ForceOpt, JsonOpt, QuietOpt, SensorOpt, guarded, stderr_console, stdout_console
+
+
+@guarded
+def run(
+    input: Annotated[
+        Path,
+        typer.Argument(help="KITTI sequence folder or dataset root, .mcap, ROS 2 bag, ROS 1 .bag, or a store."),
+    ],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Output folder: store/, predictions, map.ply.")],
+    model: Annotated[
+        Path | None, typer.Option("--model", help="SG-MOS checkpoint; without it the geometric method labels.")
+    ] = None,
+    sensor: SensorOpt = "hdl64",
+    poses: Annotated[
+        str, typer.Option(help="auto (dataset poses if any, else KISS-ICP), kiss-icp, dataset, or a pose file.")
+    ] = "auto",
+    sequence: Annotated[
+        list[str] | None, typer.Option("--sequence", help="Sequence of a KITTI dataset root (repeatable).")
+    ] = None,
+    topic: Annotated[str | None, typer.Option(help="PointCloud2 topic of a log (default: the only one).")] = None,
+    poses_topic: Annotated[
+        str | None, typer.Option("--poses-topic", help="Take poses from this pose / odometry topic of a log.")
+    ] = None,
+    frames: Annotated[str | None, typer.Option(help="Only scans A:B (Python slice of the scan list).")] = None,
+    voxel: Annotated[float, typer.Option(help="Map voxel size in metres (0: raw resolution).")] = 0.1,
+    no_map: Annotated[bool, typer.Option("--no-map", help="Stop after the predictions.")] = False,
+    device: DeviceOpt = "auto",
+    workers: Annotated[int, typer.Option(help="Projection threads.")] = 1,
+    force: ForceOpt = False,
+    json_out: JsonOpt = False,
+    quiet: QuietOpt = False,
+) -> None:
+    """Preprocess, estimate poses, label moving points and build the static map; reruns resume.
+
+    [bold]Examples[/]
+
+      sgmos-tools run drive.mcap --sensor os1-64 --out runs/drive
+      sgmos-tools run data/semantickitti --sequence 08 --model sgmos.pt --out runs/08
+    """
+    from sgmos_tools.pipelines.progress import RichProgress
+    from sgmos_tools.pipelines.run import run_all
+
+    console = stderr_console()
+    result = run_all(
+        input,
+        out,
+        model=model,
+        sensor=sensor,
+        poses=poses,
+        sequences=sequence,
+        topic=topic,
+        poses_topic=poses_topic,
+        frames=frames,
+        workers=workers,
+        voxel=voxel,
+        map=not no_map,
+        device=device,
+        force=force,
+        progress=RichProgress(console, disable=quiet or json_out),
+    )
+    if json_out:
+        typer.echo(json.dumps(result.as_dict(), indent=1))
+        return
+    _report(result)
+
+
+def _report(result: object) -> None:
+    """One table per sequence: each stage's seconds and outcome; then the files written."""
+    from rich.table import Table
+
+    console = stdout_console()
+    for s in result.sequences:  # type: ignore[attr-defined]
+        st = s.stage_seconds
+        table = Table(title=f"run: {s.name}", show_edge=False, title_justify="left")
+        table.add_column("stage")
+        table.add_column("seconds", justify="right")
+        table.add_column("result")
+        table.add_row("preprocess + poses", f"{st.get('preprocess', 0.0):.1f}", f"{s.scans} scans, {s.points:,} points")
+        table.add_row(
+            f"segment ({s.method})",
+            f"{st.get('segment', 0.0):.1f}",
+            f"{s.moving_points:,} moving points ({100 * s.moving_fraction:.2f} %)",
+        )
+        if s.map_path is not None:
+            pts = "?" if s.map_points is None else f"{s.map_points:,}"
+            table.add_row("build-map", f"{st.get('build-map', 0.0):.1f}", f"{pts} map points")
+        console.print(table)
+    console.print(f"[bold]files written[/] ({result.seconds:.1f} s in all):")  # type: ignore[attr-defined]
+    for f in result.files:  # type: ignore[attr-defined]
+        console.print(f"  {f}", highlight=False)
+    for w in result.warnings:  # type: ignore[attr-defined]
+        stderr_console().print(f"[yellow]warning:[/] {w}")

@@ -1,0 +1,133 @@
+"""The model-free moving-point detector over a sequence store (map-cleaning.md section 6).
+
+A point of scan t is moving when enough other scans, past and future, saw through its location; see
+`GeometricParams` for the thresholds and `visibility` for the per-pair test.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..geometry import relative_pose
+from ..labels import MOS_MOVING, MOS_STATIC
+from ..store import SequenceStore
+from .grow import grow_region
+from .normals import range_image_normals
+from .params import GeometricParams, neighbours
+from .visibility import FREE, HIT, classify
+
+
+@dataclass
+class Detection:
+    """Per point of one scan, in the scan's original order.
+
+    mos: MOS class (1 static, 2 moving). prob: moving probability, n_free / (n_free + n_hit + 1) (raised to 0.5
+    for points joined by region growing). n_free, n_hit: how many neighbouring scans saw through / hit the point.
+    """
+
+    mos: np.ndarray
+    prob: np.ndarray
+    n_free: np.ndarray
+    n_hit: np.ndarray
+    grown: int = 0
+
+    @property
+    def moving(self) -> np.ndarray:
+        return self.mos == MOS_MOVING
+
+
+class GeometricDetector:
+    """Runs the visibility test of every scan of ``store`` against its neighbours; caches query range images."""
+
+    def __init__(self, store: SequenceStore, params: GeometricParams | None = None, *, cache: int = 160) -> None:
+        self.store = store
+        self.params = params or GeometricParams()
+        self._cache: OrderedDict[int, np.ndarray] = OrderedDict()
+        self._cache_size = max(cache, 1)
+
+    def ranges(self, i: int) -> np.ndarray:
+        """(H, W) float32 ranges of scan i (-1 empty), from a small LRU cache."""
+        img = self._cache.get(i)
+        if img is None:
+            img = np.ascontiguousarray(self.store.range_image(i, mmap=True)[0], dtype=np.float32)
+            self._cache[i] = img
+            if len(self._cache) > self._cache_size:
+                self._cache.popitem(last=False)
+        else:
+            self._cache.move_to_end(i)
+        return img
+
+    def votes(self, t: int, xyz: np.ndarray, normals: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, ...]:
+        """(n_free, n_hit) per point of scan t over its neighbouring scans."""
+        p, store = self.params, self.store
+        n_free = np.zeros(xyz.shape[0], dtype=np.int16)
+        n_hit = np.zeros(xyz.shape[0], dtype=np.int16)
+        for j in neighbours(t, len(store), p):
+            state = classify(
+                xyz,
+                normals,
+                active,
+                relative_pose(store.pose(j), store.pose(t)),  # takes scan t's points into scan j's frame
+                self.ranges(j),
+                store.sensor,
+                half_rows=p.window_rows,
+                half_cols=p.window_cols,
+                tau0=p.tau0,
+                tau_rel=p.tau_rel,
+                beam_scale=p.beam_scale,
+                max_incidence=p.max_incidence,
+                default_incidence=p.default_incidence,
+                ego_range=p.ego_range,
+            )
+            n_free += state == FREE
+            n_hit += state == HIT
+        return n_free, n_hit
+
+    def detect(self, t: int) -> Detection:
+        """MOS classes and moving probabilities of every point of scan t."""
+        p, store = self.params, self.store
+        xyz = store.points(t)[:, :3].astype(np.float64)
+        row, col = store.pixels(t)
+        image = np.asarray(store.range_image(t))
+        on_image = row >= 0
+        r = np.linalg.norm(xyz, axis=1)
+        active = on_image & (r >= p.ego_range)
+        normal_img = range_image_normals(image)
+        normals = np.full(xyz.shape, np.nan, dtype=np.float32)
+        normals[on_image] = normal_img[row[on_image], col[on_image]]
+
+        n_free, n_hit = self.votes(t, xyz, normals, active)
+        moving = active & (n_free >= p.min_free) & (n_free >= p.free_ratio * (n_free + n_hit))
+        prob = (n_free / (n_free + n_hit + 1.0)).astype(np.float32)
+        grown_count = 0
+        if p.grow and moving.any():
+            grown = self._grow(image, store.index_map(t), moving, n_free, n_hit, normal_img)
+            rg = image[0][np.maximum(row, 0), np.maximum(col, 0)]
+            near_winner = np.abs(r - rg) <= p.grow_tau0 + p.grow_rel * r
+            joined = active & ~moving & grown[np.maximum(row, 0), np.maximum(col, 0)] & near_winner
+            grown_count = int(joined.sum())
+            moving |= joined
+            prob[joined] = np.maximum(prob[joined], 0.5)
+        mos = np.where(moving, MOS_MOVING, MOS_STATIC).astype(np.int64)
+        return Detection(mos, prob, n_free, n_hit, grown_count)
+
+    def _grow(
+        self,
+        image: np.ndarray,
+        index: np.ndarray,
+        moving: np.ndarray,
+        n_free: np.ndarray,
+        n_hit: np.ndarray,
+        normal_img: np.ndarray,
+    ) -> np.ndarray:
+        p = self.params
+        win = index >= 0
+        idx = np.where(win, index, 0)
+        seeds = win & moving[idx]
+        confirmed_static = win & (n_free[idx] == 0) & (n_hit[idx] >= p.grow_max_hits)
+        level = np.abs(np.nan_to_num(normal_img[..., 2])) > p.ground_normal_z
+        blocked = confirmed_static | level | ~win
+        return grow_region(image[0], seeds, blocked, tau0=p.grow_tau0, rel=p.grow_rel, steps=p.grow_steps)

@@ -1,0 +1,71 @@
+"""Region growing of moving pixels: from FREE-voted seeds over 8-connected pixels of similar range (numba).
+
+Object bottoms and grazing faces rarely get FREE votes (the ground right behind them answers within tau); they
+join the object when connected to its seeds, as Dynablox grows clusters from ever-free seeds.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True, nogil=True)
+def grow_kernel(
+    ranges: np.ndarray, seeds: np.ndarray, blocked: np.ndarray, tau0: float, rel: float, steps: int
+) -> np.ndarray:  # pragma: no cover - compiled
+    H, W = ranges.shape
+    out = seeds.copy()
+    depth = np.full((H, W), -1, dtype=np.int32)
+    qr = np.empty(H * W, dtype=np.int32)
+    qc = np.empty(H * W, dtype=np.int32)
+    head = 0
+    tail = 0
+    for r in range(H):
+        for c in range(W):
+            if seeds[r, c] and ranges[r, c] > 0:
+                depth[r, c] = 0
+                qr[tail] = r
+                qc[tail] = c
+                tail += 1
+    while head < tail:
+        r = qr[head]
+        c = qc[head]
+        head += 1
+        d = depth[r, c]
+        if steps > 0 and d >= steps:
+            continue
+        r0 = ranges[r, c]
+        for dr in range(-1, 2):
+            rr = r + dr
+            if rr < 0 or rr >= H:
+                continue
+            for dc in range(-1, 2):
+                if dr == 0 and dc == 0:
+                    continue
+                cc = (c + dc) % W
+                if out[rr, cc] or blocked[rr, cc]:
+                    continue
+                r2 = ranges[rr, cc]
+                if r2 <= 0 or abs(r2 - r0) > tau0 + rel * r0:
+                    continue
+                out[rr, cc] = True
+                depth[rr, cc] = d + 1
+                qr[tail] = rr
+                qc[tail] = cc
+                tail += 1
+    return out
+
+
+def grow_region(
+    ranges: np.ndarray, seeds: np.ndarray, blocked: np.ndarray, *, tau0: float, rel: float, steps: int
+) -> np.ndarray:
+    """(H, W) bool moving pixels: seeds plus the pixels reachable from them (see module doc)."""
+    return grow_kernel(
+        np.ascontiguousarray(ranges, dtype=np.float32),
+        np.ascontiguousarray(seeds, dtype=np.bool_),
+        np.ascontiguousarray(blocked, dtype=np.bool_),
+        float(tau0),
+        float(rel),
+        int(steps),
+    )

@@ -1,0 +1,86 @@
+"""Parameters of the model-free moving-point detector (map-cleaning.md section 6), validated once."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+from ..errors import ConfigError
+
+
+@dataclass(frozen=True)
+class GeometricParams:
+    """Thresholds of the visibility test; distances in metres, angles in degrees.
+
+    A point is FREE in a query scan when every range of a (2*window_rows+1) x (2*window_cols+1) window around its
+    pixel there is valid and beyond ``r + tau``; HIT when one of them lies within ``tau``;
+    ``tau = tau0 + tau_rel * r + r * beam_scale * beam_spacing * tan(incidence)``.
+    """
+
+    near: int = 10  # every scan within +-near
+    far: int = 50  # plus every far_step-th scan up to +-far (slow and stopped objects)
+    far_step: int = 5
+    window_rows: int = 1  # half window (pose noise, beam spacing)
+    window_cols: int = 1
+    tau0: float = 0.2  # sensor noise band (DUFOMap d_s)
+    tau_rel: float = 0.01  # share of range (pose noise grows with range)
+    beam_scale: float = 1.0  # multiplies the angular pixel size in the incidence term
+    max_incidence: float = 80.0  # no FREE evidence at more grazing incidence
+    default_incidence: float = 60.0  # where no normal could be estimated
+    ego_range: float = 2.5  # points and query returns nearer than this carry no evidence
+    min_free: int = 2  # vote: n_free >= min_free and n_free >= free_ratio * (n_free + n_hit)
+    free_ratio: float = 0.5
+    grow: bool = True  # region growing from moving seeds over connected pixels of similar range
+    grow_tau0: float = 0.15
+    grow_rel: float = 0.02
+    grow_steps: int = 20  # at most this many pixels away from a seed (0: unbounded)
+    grow_max_hits: int = 3  # never grow into pixels seen occupied this often with no free evidence
+    ground_normal_z: float = 0.9  # pixels with |normal z| above this (level surfaces) are not grown into
+
+    def __post_init__(self) -> None:
+        ints = ("near", "far", "far_step", "window_rows", "window_cols", "min_free", "grow_steps", "grow_max_hits")
+        for name in ints:
+            if getattr(self, name) < 0:
+                raise ConfigError(f"geometric parameter {name} must be >= 0, got {getattr(self, name)}")
+        if self.far_step < 1:
+            raise ConfigError("geometric parameter far_step must be >= 1")
+        if self.near < 1 and self.far < self.far_step:
+            raise ConfigError("geometric parameters near/far select no neighbouring scans")
+        if not 0.0 < self.max_incidence < 90.0 or not 0.0 <= self.default_incidence < 90.0:
+            raise ConfigError("geometric incidence angles must lie in [0, 90) degrees")
+        if not 0.0 <= self.free_ratio <= 1.0:
+            raise ConfigError("geometric parameter free_ratio must lie in [0, 1]")
+        for name in ("tau0", "tau_rel", "beam_scale", "ego_range", "grow_tau0", "grow_rel"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"geometric parameter {name} must be >= 0")
+
+    @classmethod
+    def from_kwargs(cls, **kwargs: Any) -> GeometricParams:
+        """Build from keyword overrides, naming any unknown key (a typo must not be ignored silently)."""
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(kwargs) - known)
+        if unknown:
+            raise ConfigError(
+                f"unknown geometric parameter(s): {', '.join(unknown)}; known: {', '.join(sorted(known))}"
+            )
+        try:
+            return cls(**kwargs)
+        except TypeError as e:
+            raise ConfigError(f"bad geometric parameters: {e}") from None
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def neighbour_offsets(p: GeometricParams) -> list[int]:
+    """Signed scan offsets to test against: all within +-near, then every far_step-th up to +-far."""
+    offs = set(range(1, p.near + 1))
+    offs |= set(range(p.far_step, p.far + 1, p.far_step))
+    pos = sorted(offs)
+    return [-k for k in reversed(pos)] + pos
+
+
+def neighbours(t: int, n: int, p: GeometricParams) -> list[int]:
+    """Scan indices (past and future, inside the sequence) used as evidence for scan ``t`` of ``n``."""
+    return [t + k for k in neighbour_offsets(p) if 0 <= t + k < n]

@@ -1,0 +1,147 @@
+"""The signed visibility test of one scan's points against another scan's range image (numba, CPU).
+
+For each point p of the target scan, moved into the query scan's frame, the query's ranges in a window around p's
+pixel decide FREE (the query beam passed clearly beyond p), HIT (a return within tau of p) or NONE (occluded, no
+return, outside the field of view, too near, too grazing): absence of evidence is never motion.
+"""
+
+from __future__ import annotations
+
+import math
+import types
+
+import numba
+import numpy as np
+
+from ..projection.spherical import make_spherical_pixel, scalar_ops
+from ..sensors import Sensor
+
+NONE, FREE, HIT = 0, 1, 2
+
+# The projection's one formula, compiled for scalars exactly as the projection's numba backend does.
+_ops = tuple(numba.njit(cache=True)(f) if isinstance(f, types.FunctionType) else f for f in scalar_ops())
+_pixel = numba.njit(cache=True)(make_spherical_pixel(*_ops))
+
+
+def extended_fov(sensor: Sensor) -> tuple[float, float, int]:
+    """Field of view grown by one row on each side (radians) and its row count.
+
+    Projecting with it, rows 0 and H+1 collect every point above or below the sensor's field (the formula clamps),
+    so ``row - 1`` outside [0, H) means "not seen by this sensor" without a second copy of the maths.
+    """
+    d = sensor.fov_rad / sensor.H
+    return sensor.fov_up_rad + d, sensor.fov_down_rad - d, sensor.H + 2
+
+
+@numba.njit(cache=True, nogil=True)
+def visibility_kernel(
+    xyz: np.ndarray,
+    normals: np.ndarray,
+    active: np.ndarray,
+    T: np.ndarray,
+    ranges: np.ndarray,
+    fov_up_ext: float,
+    fov_down_ext: float,
+    max_range: float,
+    half_rows: int,
+    half_cols: int,
+    tau0: float,
+    tau_rel: float,
+    beam: float,
+    max_tan: float,
+    default_tan: float,
+    ego: float,
+    out: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """Classify every active point (xyz, target frame) against query ranges (H, W); T: query <- target."""
+    H, W = ranges.shape
+    # the query sensor's origin in the target frame: -R^T t
+    ox = -(T[0, 0] * T[0, 3] + T[1, 0] * T[1, 3] + T[2, 0] * T[2, 3])
+    oy = -(T[0, 1] * T[0, 3] + T[1, 1] * T[1, 3] + T[2, 1] * T[2, 3])
+    oz = -(T[0, 2] * T[0, 3] + T[1, 2] * T[1, 3] + T[2, 2] * T[2, 3])
+    for i in range(xyz.shape[0]):
+        out[i] = 0
+        if not active[i]:
+            continue
+        x, y, z = xyz[i, 0], xyz[i, 1], xyz[i, 2]
+        qx = T[0, 0] * x + T[0, 1] * y + T[0, 2] * z + T[0, 3]
+        qy = T[1, 0] * x + T[1, 1] * y + T[1, 2] * z + T[1, 3]
+        qz = T[2, 0] * x + T[2, 1] * y + T[2, 2] * z + T[2, 3]
+        r, v, u, valid = _pixel(qx, qy, qz, fov_up_ext, fov_down_ext, H + 2, W, 0.0, max_range)
+        row = int(v) - 1
+        col = int(u)
+        if not valid or r < ego or row < 0 or row >= H:
+            continue
+        # incidence of the query ray on the target's surface
+        nx, ny, nz = normals[i, 0], normals[i, 1], normals[i, 2]
+        tan_inc = default_tan
+        if not math.isnan(nx):
+            c = abs(nx * (x - ox) + ny * (y - oy) + nz * (z - oz)) / r
+            c = min(c, 1.0)
+            tan_inc = math.sqrt(max(1.0 - c * c, 0.0)) / max(c, 1e-6)
+        grazing = tan_inc > max_tan
+        tau = tau0 + tau_rel * r + r * beam * min(tan_inc, max_tan)
+        hit = False
+        invalid = False
+        mn = np.inf
+        for dr in range(-half_rows, half_rows + 1):
+            rr = row + dr
+            if rr < 0 or rr >= H:
+                invalid = True
+                continue
+            for dc in range(-half_cols, half_cols + 1):
+                cc = (col + dc) % W
+                rq = ranges[rr, cc]
+                if rq < ego:  # no return (-1) or an ego return: no evidence from this pixel
+                    invalid = True
+                    continue
+                if abs(rq - r) <= tau:
+                    hit = True
+                mn = min(mn, rq)
+        if hit:
+            out[i] = 2
+        elif not invalid and not grazing and mn > r + tau:
+            out[i] = 1
+
+
+def classify(
+    xyz: np.ndarray,
+    normals: np.ndarray,
+    active: np.ndarray,
+    T_query_target: np.ndarray,
+    query_ranges: np.ndarray,
+    sensor: Sensor,
+    *,
+    half_rows: int,
+    half_cols: int,
+    tau0: float,
+    tau_rel: float,
+    beam_scale: float,
+    max_incidence: float,
+    default_incidence: float,
+    ego_range: float,
+) -> np.ndarray:
+    """(N,) int8 NONE / FREE / HIT of target points against one query range image."""
+    up, down, _ = extended_fov(sensor)
+    beam = beam_scale * max(sensor.fov_rad / sensor.H, 2.0 * math.pi / sensor.W)
+    out = np.zeros(xyz.shape[0], dtype=np.int8)
+    visibility_kernel(
+        np.ascontiguousarray(xyz, dtype=np.float64),
+        np.ascontiguousarray(normals, dtype=np.float32),
+        np.ascontiguousarray(active, dtype=np.bool_),
+        np.ascontiguousarray(T_query_target, dtype=np.float64),
+        np.ascontiguousarray(query_ranges, dtype=np.float32),
+        up,
+        down,
+        float(sensor.max_range),
+        int(half_rows),
+        int(half_cols),
+        float(tau0),
+        float(tau_rel),
+        float(beam),
+        math.tan(math.radians(max_incidence)),
+        math.tan(math.radians(default_incidence)),
+        float(ego_range),
+        out,
+    )
+    return out
