@@ -135,18 +135,11 @@ def _segment(
     )
 
 
-def _build_map(store: SequenceStore, path: Path, *, voxel: float, force: bool, progress: Progress) -> Any:
+def _build_map(store: SequenceStore, path: Path, *, voxel: float, progress: Progress) -> Any:
+    """The MAP helper's build-map on the fresh predictions, moving points dropped."""
     from .build_map import build_map
 
-    return build_map(store, path, labels="predictions", voxel=voxel, progress=progress)
-
-
-def _map_points(result: Any) -> int | None:
-    for name in ("points", "map_points", "static_points", "kept_points"):
-        v = getattr(result, name, None)
-        if isinstance(v, int):
-            return v
-    return None
+    return build_map(store, path, labels="predictions", voxel=voxel, drop_moving=True, progress=progress)
 
 
 def run_all(
@@ -192,10 +185,9 @@ def run_all(
         map_sec = 0.0
         if map:
             map_path = out / ("map.ply" if len(stores) == 1 else f"{store.root.name}-map.ply")
-            res, map_sec = _timed(
-                lambda s=store, p=map_path: _build_map(s, p, voxel=voxel, force=force, progress=progress)
-            )
-            map_points = _map_points(res)
+            res, map_sec = _timed(lambda s=store, p=map_path: _build_map(s, p, voxel=voxel, progress=progress))
+            map_path, map_points = Path(res.out), int(res.map_points)
+            warnings += list(getattr(res, "warnings", []))
         stages = {"preprocess": pre_sec / len(stores), "segment": seg_sec, "build-map": map_sec}
         totals["segment"] += seg_sec
         totals["build-map"] += map_sec

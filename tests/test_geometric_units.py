@@ -1,0 +1,129 @@
+"""Unit tests of the geometric detector's parts: the signed visibility test, normals, parameters, neighbours."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sgmos_tools.detect import GeometricParams, neighbours
+from sgmos_tools.detect.grow import grow_region
+from sgmos_tools.detect.normals import range_image_normals
+from sgmos_tools.detect.visibility import FREE, HIT, NONE, classify
+from sgmos_tools.errors import ConfigError
+from sgmos_tools.projection import project
+from sgmos_tools.sensors import get_sensor
+
+SENSOR = get_sensor("hdl64-512")
+P = GeometricParams()
+
+
+def _classify(xyz, query, normals=None, T=None):
+    xyz = np.atleast_2d(np.asarray(xyz, dtype=np.float64))
+    if normals is None:
+        normals = -xyz / np.linalg.norm(xyz, axis=1, keepdims=True)  # facing the sensor
+    return classify(
+        xyz,
+        np.asarray(normals, dtype=np.float32),
+        np.ones(len(xyz), dtype=bool),
+        np.eye(4) if T is None else T,
+        query,
+        SENSOR,
+        half_rows=P.window_rows,
+        half_cols=P.window_cols,
+        tau0=P.tau0,
+        tau_rel=P.tau_rel,
+        beam_scale=P.beam_scale,
+        max_incidence=P.max_incidence,
+        default_incidence=P.default_incidence,
+        ego_range=P.ego_range,
+    )
+
+
+def _image(value: float) -> np.ndarray:
+    return np.full((SENSOR.H, SENSOR.W), value, dtype=np.float32)
+
+
+def test_beam_beyond_is_free_within_tau_is_hit_nearer_is_none():
+    p = [10.0, 0.0, -0.5]
+    assert _classify(p, _image(20.0))[0] == FREE
+    assert _classify(p, _image(10.1))[0] == HIT
+    assert _classify(p, _image(5.0))[0] == NONE  # occluded: no evidence either way
+
+
+def test_threshold_grows_with_range_and_incidence():
+    assert _classify([10.0, 0.0, -0.5], _image(10.5))[0] == FREE
+    assert _classify([40.0, 0.0, -0.5], _image(40.5))[0] == HIT  # tau_rel * r: pose noise grows with range
+    oblique = np.array([[-np.cos(1.0), np.sin(1.0), 0.0]], dtype=np.float32)  # 57 degrees off the ray
+    assert _classify([10.0, 0.0, -0.5], _image(10.5), normals=oblique)[0] == HIT
+
+
+def test_missing_returns_are_never_free():
+    p = np.array([10.0, 0.0, -0.5])
+    img = _image(30.0)
+    assert _classify(p, img)[0] == FREE
+    assert _classify(p, _image(-1.0))[0] == NONE
+    # one empty pixel in the 3x3 window is enough to withhold the vote
+    pr = project(np.array([[*p, 0.0]], dtype=np.float32), SENSOR)
+    img[pr.row[0] + 1, pr.col[0]] = -1.0
+    assert _classify(p, img)[0] == NONE
+
+
+def test_window_min_protects_edges_from_pose_noise():
+    p = np.array([10.0, 0.0, -0.5])
+    img = _image(30.0)
+    pr = project(np.array([[*p, 0.0]], dtype=np.float32), SENSOR)
+    img[pr.row[0], pr.col[0] + 1] = 9.0  # the neighbouring beam still hits the object
+    assert _classify(p, img)[0] != FREE
+
+
+def test_grazing_ego_and_outside_field_of_view_give_no_free_vote():
+    p = np.array([[10.0, 0.0, -0.5]])
+    along_ray = np.array([[0.0, 0.0, 1.0]], dtype=np.float32)  # surface seen edge-on: normal across the ray
+    assert _classify(p, _image(30.0), normals=along_ray)[0] == NONE
+    assert _classify([1.0, 0.0, -0.2], _image(30.0))[0] == NONE  # inside the ego range
+    assert _classify([10.0, 0.0, 8.0], _image(30.0))[0] == NONE  # 38 degrees up: above the field of view
+
+
+def test_pose_moves_points_into_the_query_frame():
+    T = np.eye(4)
+    T[0, 3] = -5.0  # the query sensor stands 5 m further along x: the point is 5 m from it
+    p = [10.0, 0.0, -0.5]
+    assert _classify(p, _image(5.02), T=T)[0] == HIT
+    assert _classify(p, _image(10.0), T=T)[0] == FREE
+
+
+def test_normals_of_a_flat_ground_point_up():
+    xs, ys = np.meshgrid(np.linspace(-30, 30, 300), np.linspace(-30, 30, 300))
+    pts = np.stack([xs.ravel(), ys.ravel(), np.full(xs.size, -1.73), np.zeros(xs.size)], 1).astype(np.float32)
+    pts = pts[np.hypot(pts[:, 0], pts[:, 1]) > 3]
+    n = range_image_normals(project(pts, SENSOR).image)
+    ok = ~np.isnan(n[..., 0])
+    assert ok.sum() > 1000
+    assert np.median(np.abs(n[ok][:, 2])) > 0.99
+
+
+def test_grow_follows_similar_range_and_stops_at_blocked_or_jumps():
+    rng = np.full((8, 16), 10.0, dtype=np.float32)
+    rng[:, 8:] = 20.0  # another surface
+    seeds = np.zeros_like(rng, dtype=bool)
+    seeds[4, 2] = True
+    blocked = np.zeros_like(seeds)
+    blocked[:, 5] = True
+    grown = grow_region(rng, seeds, blocked, tau0=0.2, rel=0.0, steps=0)
+    assert grown[:, :5].all()
+    assert not grown[:, 5:8].any() and not grown[:, 8:].any()
+    assert grow_region(rng, seeds, blocked, tau0=0.2, rel=0.0, steps=1).sum() == 9
+
+
+def test_params_reject_unknown_and_bad_values():
+    with pytest.raises(ConfigError, match="tau_0"):
+        GeometricParams.from_kwargs(tau_0=0.3)
+    with pytest.raises(ConfigError):
+        GeometricParams(free_ratio=1.5)
+    assert GeometricParams.from_kwargs(near=3).near == 3
+
+
+def test_neighbours_past_future_and_sparse_far():
+    p = GeometricParams(near=2, far=10, far_step=5)
+    assert neighbours(20, 100, p) == [10, 15, 18, 19, 21, 22, 25, 30]
+    assert neighbours(0, 4, p) == [1, 2]
