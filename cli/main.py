@@ -6,7 +6,7 @@ from typing import Annotated
 
 import typer
 
-from . import info, preprocess, run
+from . import build_map, evaluate_map, info, preprocess, run
 
 app = typer.Typer(
     name="sgmos-tools",
@@ -27,6 +27,8 @@ DATA, MODEL, MAP = "Data", "Segmentation", "Maps"
 
 app.command("preprocess", rich_help_panel=DATA)(preprocess.preprocess)
 app.command("info", rich_help_panel=DATA)(info.info)
+app.command("build-map", rich_help_panel=MAP)(build_map.build_map)
+app.command("evaluate-map", rich_help_panel=MAP)(evaluate_map.evaluate_map)
 app.command("run", rich_help_panel=DATA)(run.run)
 
 

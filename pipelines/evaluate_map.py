@@ -1,0 +1,99 @@
+"""evaluate-map: SA / DA / AA of a map against a store's ground truth (KTH benchmark rules, method.md section 9).
+
+The ground-truth map is every selected scan's points in the world frame (the store's poses) with the store's
+labels. By default the scans and the range window are those the map was built with (read from ``MAP.json``
+written by build-map), so points the build never looked at do not count as lost.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sgmos_tools.errors import InputError, StoreError
+from sgmos_tools.geometry import transform_points
+from sgmos_tools.labels import is_moving_raw
+from sgmos_tools.mapping.cloud_io import read_cloud
+from sgmos_tools.mapping.frames import parse_frames
+from sgmos_tools.mapping.metrics import BENCHMARK_RADIUS, MapScorer
+from sgmos_tools.store import SequenceStore, open_store
+
+from .build_map import meta_path
+from .progress import NullProgress, Progress
+
+
+def read_map_meta(map_path: str | Path) -> dict[str, Any] | None:
+    """The build-map metadata beside a map, or None (a map made elsewhere)."""
+    p = meta_path(map_path)
+    if not p.is_file():
+        return None
+    try:
+        meta = json.loads(p.read_text())
+    except json.JSONDecodeError as e:
+        raise InputError(p, f"corrupt map metadata: {e}") from None
+    return meta if isinstance(meta, dict) and meta.get("format") == "sgmos-map" else None
+
+
+def evaluate_map(
+    map_path: str | Path,
+    gt_store: SequenceStore | str | Path,
+    *,
+    frames: str | None = None,
+    min_range: float | None = None,
+    max_range: float | None = None,
+    radius: float = BENCHMARK_RADIUS,
+    progress: Progress | None = None,
+) -> dict[str, Any]:
+    """Scores (percent), counts, ghosts and size of the map at ``map_path``; options default to the build's."""
+    t0 = time.perf_counter()
+    progress = progress or NullProgress()
+    store = gt_store if isinstance(gt_store, SequenceStore) else open_store(gt_store)
+    if not store.has_labels:
+        raise StoreError(store.root, "has no ground-truth labels to evaluate a map against")
+    map_xyz, _ = read_cloud(map_path)
+    meta = read_map_meta(map_path) or {}
+    if frames is None and meta.get("frames"):
+        a, b = meta["frames"]
+        frames = f"{a}:{b}"
+    if min_range is None:
+        min_range = meta.get("min_range")
+    if max_range is None:
+        max_range = meta.get("max_range")
+    sel = parse_frames(frames, len(store))
+    lo = min_range or 0.0
+    hi = max_range if max_range is not None else np.inf
+
+    scorer = MapScorer(map_xyz, radius)
+    with progress.task("evaluate-map", total=len(sel)) as bar:
+        for i in sel:
+            pts = store.points(i)
+            labels = store.labels(i)
+            assert labels is not None
+            xyz = pts[:, :3].astype(np.float64)
+            r = np.linalg.norm(xyz, axis=1)
+            valid = np.isfinite(pts).all(axis=1) & (r > lo) & (r <= hi) & (r > 0)
+            scorer.add(transform_points(store.pose(i), xyz[valid]), is_moving_raw(labels[valid]))
+            bar.advance()
+
+    scores = scorer.result()
+    extent = (map_xyz.max(axis=0) - map_xyz.min(axis=0)).round(3).tolist() if map_xyz.shape[0] else [0, 0, 0]
+    return {
+        "map": str(map_path),
+        "gt_store": str(store.root),
+        "frames": [sel.start, sel.stop],
+        "min_range": min_range,
+        "max_range": max_range,
+        "radius_m": radius,
+        **scores,
+        "ghost_points": scores["dynamic_kept"],
+        "map_points": int(map_xyz.shape[0]),
+        "map_bytes": Path(map_path).stat().st_size,
+        "map_extent_m": extent,
+        "voxel": meta.get("voxel"),
+        "labels": meta.get("labels"),
+        "seconds": round(time.perf_counter() - t0, 3),
+    }

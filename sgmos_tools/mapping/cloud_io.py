@@ -1,0 +1,88 @@
+"""Map files: binary PCD (x, y, z, intensity as float32) or binary PLY, written through Open3D atomically.
+
+Open3D picks the format from the file name, so the temporary file keeps the extension; it is renamed onto the
+target only once Open3D reports success, so an interrupted or failed write never leaves a map that looks complete.
+Both formats open in Open3D, CloudCompare and PCL.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ConfigError, InputError
+
+FORMATS = (".pcd", ".ply")
+
+
+def check_cloud_path(path: str | Path) -> Path:
+    """The output path, refused early when its extension is not one we write."""
+    path = Path(path)
+    if path.suffix.lower() not in FORMATS:
+        raise ConfigError(f"{path}: map files must end in .pcd or .ply")
+    return path
+
+
+def write_cloud(path: str | Path, xyz: np.ndarray, intensity: np.ndarray) -> None:
+    """Write (N, 3) positions and (N,) intensities as float32 binary PCD/PLY, atomically."""
+    import open3d as o3d
+
+    path = check_cloud_path(path)
+    xyz = np.ascontiguousarray(xyz, dtype=np.float32).reshape(-1, 3)
+    inten = np.ascontiguousarray(intensity, dtype=np.float32).reshape(-1, 1)
+    if inten.shape[0] != xyz.shape[0]:
+        raise ValueError(f"{xyz.shape[0]} positions but {inten.shape[0]} intensities")
+    pc = o3d.t.geometry.PointCloud()
+    pc.point.positions = o3d.core.Tensor(xyz)
+    pc.point.intensity = o3d.core.Tensor(inten)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    try:
+        if xyz.shape[0] == 0:
+            _write_empty(Path(tmp))
+        elif not o3d.t.io.write_point_cloud(tmp, pc, write_ascii=False, compressed=False, print_progress=False):
+            raise InputError(path, "Open3D could not write the map file")
+        Path(tmp).replace(path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            Path(tmp).unlink()
+        raise
+
+
+def _write_empty(path: Path) -> None:
+    """Open3D refuses to write an empty cloud; a map with no points is still a valid (empty) file."""
+    if path.suffix.lower() == ".pcd":
+        header = (
+            "# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\nFIELDS x y z intensity\nSIZE 4 4 4 4\n"
+            "TYPE F F F F\nCOUNT 1 1 1 1\nWIDTH 0\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 0\nDATA binary\n"
+        )
+    else:
+        header = (
+            "ply\nformat binary_little_endian 1.0\nelement vertex 0\nproperty float x\nproperty float y\n"
+            "property float z\nproperty float intensity\nend_header\n"
+        )
+    path.write_text(header)
+
+
+def read_cloud(path: str | Path) -> tuple[np.ndarray, np.ndarray | None]:
+    """(N, 3) float64 positions and (N,) intensities (None when the file has none) of a PCD/PLY map."""
+    import open3d as o3d
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(path, "map file not found")
+    check_cloud_path(path)
+    head = path.read_bytes()[:400]
+    if b"\nPOINTS 0\n" in head or b"\nelement vertex 0\n" in head:
+        return np.zeros((0, 3)), np.zeros(0)
+    pc = o3d.t.io.read_point_cloud(str(path))
+    if "positions" not in pc.point:
+        raise InputError(path, "not a readable point cloud (no positions)")
+    xyz = pc.point.positions.numpy().astype(np.float64)
+    inten = pc.point.intensity.numpy().reshape(-1).astype(np.float64) if "intensity" in pc.point else None
+    return xyz, inten
