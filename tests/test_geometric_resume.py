@@ -1,0 +1,57 @@
+"""segment_geometric on a real 6-scan KITTI store: predictions format, resume, refusal of other settings."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from sgmos_tools.pipelines.preprocess import preprocess_input
+from sgmos_tools.pipelines.segment_geometric import segment_geometric
+
+from sgmos_tools.errors import ConfigError, StoreError
+from sgmos_tools.io.predictions import read_meta, read_prediction
+
+
+@pytest.fixture(scope="module")
+def kitti_store(kitti_seq: Path, tmp_path_factory: pytest.TempPathFactory):
+    out = tmp_path_factory.mktemp("geo") / "store"
+    (res,) = preprocess_input(kitti_seq, out, sensor="hdl64-512", poses="dataset")
+    return res.store
+
+
+def test_predictions_cover_every_point_in_order_and_resume(kitti_store, tmp_path):
+    out = tmp_path / "pred"
+    first = segment_geometric(kitti_store, out, near=3, far=0)
+    assert first.scans == 6 and first.skipped == 0
+    assert first.total_points == sum(kitti_store.num_points(i) for i in range(6))
+    labels = {n: read_prediction(out, n, expected=kitti_store.num_points(i)) for i, n in enumerate(kitti_store.names)}
+    for i, n in enumerate(kitti_store.names):
+        assert set(np.unique(labels[n])) <= {9, 251}
+        prob = np.load(out / f"{n}.prob.npy")
+        assert prob.shape == (kitti_store.num_points(i),)
+        assert ((prob >= 0) & (prob <= 1)).all()
+    assert read_meta(out)["method"] == "geometric"
+
+    (out / "000003.label").unlink()
+    again = segment_geometric(kitti_store, out, near=3, far=0)
+    assert again.skipped == 5
+    assert again.moving_points == first.moving_points
+    np.testing.assert_array_equal(read_prediction(out, "000003"), labels["000003"])
+
+
+def test_other_settings_refused_unless_forced(kitti_store, tmp_path):
+    out = tmp_path / "pred"
+    segment_geometric(kitti_store, out, near=2, far=0)
+    with pytest.raises(StoreError, match="other settings"):
+        segment_geometric(kitti_store, out, near=3, far=0)
+    forced = segment_geometric(kitti_store, out, near=3, far=0, force=True)
+    assert forced.skipped == 0
+    with pytest.raises(ConfigError, match="unknown geometric parameter"):
+        segment_geometric(kitti_store, out, neighbours=3)
+
+
+def test_default_output_is_the_store_predictions(kitti_store):
+    res = segment_geometric(kitti_store, near=2, far=0, force=True)
+    assert res.out_dir == kitti_store.predictions_dir
+    assert (kitti_store.predictions_dir / "000000.label").is_file()
