@@ -6,7 +6,7 @@ from typing import Annotated
 
 import typer
 
-from . import build_map, evaluate_map, info, preprocess, run
+from . import build_map, evaluate, evaluate_map, info, preprocess, run, segment, train
 
 app = typer.Typer(
     name="sgmos-tools",
@@ -29,6 +29,9 @@ app.command("preprocess", rich_help_panel=DATA)(preprocess.preprocess)
 app.command("info", rich_help_panel=DATA)(info.info)
 app.command("build-map", rich_help_panel=MAP)(build_map.build_map)
 app.command("evaluate-map", rich_help_panel=MAP)(evaluate_map.evaluate_map)
+app.command("segment", rich_help_panel=MODEL)(segment.segment)
+app.command("train", rich_help_panel=MODEL)(train.train)
+app.command("evaluate", rich_help_panel=MODEL)(evaluate.evaluate)
 app.command("run", rich_help_panel=DATA)(run.run)
 
 

@@ -1,0 +1,64 @@
+"""`sgmos-tools evaluate`: moving IoU of predictions against ground truth (SemanticKITTI protocol)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from .common import JsonOpt, QuietOpt, guarded, stderr_console, stdout_console
+
+
+def _pct(x: float | None) -> str:
+    return "-" if x is None else f"{100 * x:.2f}"
+
+
+@guarded
+def evaluate(
+    pred: Annotated[
+        Path, typer.Argument(help="Predictions: a folder of .label files, a store (its predictions/), or sequences.")
+    ],
+    gt: Annotated[
+        Path, typer.Option("--gt", help="Ground truth: a store (its labels/), a folder of .label files, or sequences.")
+    ],
+    json_out: JsonOpt = False,
+    quiet: QuietOpt = False,
+) -> None:
+    """Moving IoU, precision and recall per sequence and overall, from one confusion matrix over all scans.
+
+    Points unlabeled in the ground truth are excluded; a prediction of class 0 on a labelled point counts as wrong.
+
+    [bold]Examples[/]
+
+      sgmos-tools evaluate stores/08 --gt stores/08
+      sgmos-tools evaluate runs/preds/sequences --gt data/semantickitti/sequences --json
+    """
+    from sgmos_tools.pipelines.evaluate import evaluate_predictions
+    from sgmos_tools.pipelines.progress import RichProgress
+
+    result = evaluate_predictions(pred, gt, progress=RichProgress(stderr_console(), disable=quiet or json_out))
+    if json_out:
+        typer.echo(json.dumps(result.as_dict(), indent=1))
+        return
+    from rich.table import Table
+
+    table = Table(title="moving object segmentation", show_edge=False)
+    for col in ("sequence", "scans", "points", "moving IoU %", "precision %", "recall %", "gt moving"):
+        table.add_column(col, justify="left" if col == "sequence" else "right")
+    rows = list(result.sequences.items())
+    if len(rows) > 1:
+        rows.append(("overall", result.overall))
+    for name, conf in rows:
+        d = conf.as_dict()
+        table.add_row(
+            name,
+            str(d["scans"]),
+            f"{d['points']:,}",
+            _pct(d["iou_moving"]),
+            _pct(d["precision"]),
+            _pct(d["recall"]),
+            f"{d['gt_moving']:,}",
+        )
+    stdout_console().print(table)

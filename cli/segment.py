@@ -1,0 +1,62 @@
+"""`sgmos-tools segment`: moving / static labels for every point of a store (network or geometric method)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from .common import DeviceOpt, ForceOpt, QuietOpt, StoreArg, guarded, stderr_console
+
+
+@guarded
+def segment(
+    store: StoreArg,
+    model: Annotated[
+        Path | None, typer.Option("--model", "-m", help="SG-MOS checkpoint (ckpt.pt); without it: geometric.")
+    ] = None,
+    method: Annotated[
+        str | None,
+        typer.Option(help="network (needs --model) or geometric (model-free); default: network when --model is given."),
+    ] = None,
+    device: DeviceOpt = "auto",
+    batch: Annotated[int, typer.Option(help="Scans per network batch.")] = 4,
+    workers: Annotated[int, typer.Option(help="DataLoader workers reading range images ahead.")] = 0,
+    out: Annotated[
+        Path | None, typer.Option("--out", "-o", help="Predictions folder (default: STORE/predictions).")
+    ] = None,
+    save_prob: Annotated[
+        bool, typer.Option("--save-prob", help="Also write NNNNNN.prob.npy, the moving probability of every point.")
+    ] = False,
+    force: ForceOpt = False,
+    quiet: QuietOpt = False,
+) -> None:
+    """Write NNNNNN.label per scan (9 static, 251 moving, the scan's point order); reruns skip finished scans.
+
+    [bold]Examples[/]
+
+      sgmos-tools segment stores/08 --model ckpt.pt --device cuda --batch 8
+      sgmos-tools segment stores/drive                      # model-free geometric method
+    """
+    from sgmos_tools.pipelines.progress import RichProgress
+    from sgmos_tools.pipelines.segment import segment as run_segment
+
+    console = stderr_console()
+    r = run_segment(
+        store,
+        out,
+        method=method,
+        model_path=model,
+        device=device,
+        batch=batch,
+        workers=workers,
+        force=force,
+        save_prob=save_prob,
+        progress=RichProgress(console, disable=quiet),
+    )
+    console.print(
+        f"segment: {r.scans} scans ({r.skipped} already done), {r.moving_points:,} of {r.total_points:,} points "
+        f"moving ({100 * r.moving_points / max(r.total_points, 1):.2f} %), {r.seconds:.1f} s, "
+        f"{(r.scans - r.skipped) / max(r.seconds, 1e-9):.1f} scans/s -> {r.out_dir}"
+    )

@@ -1,0 +1,103 @@
+"""`sgmos-tools train`: train SG-MOS on sequence stores (CPU, one GPU, or several under torchrun)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from .common import DeviceOpt, OptionalSensorOpt, QuietOpt, guarded, stderr_console
+
+
+@guarded
+def train(
+    stores: Annotated[list[Path], typer.Argument(help="Training stores (written by `sgmos-tools preprocess`).")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Checkpoint to write (the best epoch's), e.g. ckpt.pt.")],
+    val: Annotated[
+        Path | None, typer.Option("--val", help="Validation store with ground truth (moving IoU each epoch).")
+    ] = None,
+    epochs: Annotated[
+        int, typer.Option("--epochs", "-e", help="Epochs in all (a resumed run counts the done ones).")
+    ] = 1,
+    stage: Annotated[
+        str, typer.Option(help="mos (MOS module, semantic frozen) or semantic (semantic module, 20 classes).")
+    ] = "mos",
+    labels: Annotated[
+        str,
+        typer.Option(
+            help="ground-truth, geometric (self-training: the model-free method labels the stores first), "
+            "or a predictions folder (one sub-folder per store when several)."
+        ),
+    ] = "ground-truth",
+    confidence: Annotated[
+        float | None,
+        typer.Option(
+            help="With geometric / folder labels that carry .prob.npy: ignore points whose moving probability is "
+            "within this margin of 0.5 (e.g. 0.3 keeps p < 0.2 and p > 0.8)."
+        ),
+    ] = None,
+    sensor: OptionalSensorOpt = None,
+    data_stats: Annotated[
+        bool, typer.Option("--data-stats", help="Normalise with the stores' own statistics, not the sensor's.")
+    ] = False,
+    batch: Annotated[int, typer.Option(help="Samples per batch (per process under torchrun).")] = 8,
+    workers: Annotated[int, typer.Option(help="DataLoader worker processes.")] = 2,
+    device: DeviceOpt = "auto",
+    resume: Annotated[
+        Path | None, typer.Option(help="Continue from a training state (OUT's .state.pt, written each epoch).")
+    ] = None,
+    init: Annotated[
+        Path | None, typer.Option(help="Start from this checkpoint (e.g. one with a trained semantic module).")
+    ] = None,
+    width: Annotated[int, typer.Option(help="SalsaNext width of a new network (published: 32).")] = 32,
+    scans: Annotated[int, typer.Option("--scans", help="Scans per sample of a new network (paper: 2).")] = 2,
+    lr: Annotated[float, typer.Option(help="Peak learning rate (SGD, momentum 0.9).")] = 0.01,
+    seed: Annotated[int, typer.Option(help="Seed of weights, shuffling and augmentation.")] = 0,
+    no_augment: Annotated[bool, typer.Option("--no-augment", help="Train without augmentation.")] = False,
+    quiet: QuietOpt = False,
+) -> None:
+    """Weighted NLL + Lovasz loss, SGD with one warm-up epoch then lr * 0.99 per epoch, AMP on CUDA.
+
+    [bold]Examples[/]
+
+      sgmos-tools train stores/00 stores/01 --val stores/08 --epochs 150 --out ckpt.pt --device cuda
+      torchrun --nproc_per_node 2 -m sgmos_tools.cli.main train stores/00 --val stores/08 --epochs 150 --out ckpt.pt
+      sgmos-tools train stores/mine --labels geometric --epochs 20 --out mine.pt       # self-training
+    """
+    from sgmos_tools.pipelines.progress import RichProgress
+    from sgmos_tools.pipelines.train import train as run_train
+
+    from sgmos_tools.training.distributed import world_from_env
+
+    console = stderr_console()
+    main_rank = world_from_env().main
+    r = run_train(
+        stores,
+        out,
+        val=val,
+        epochs=epochs,
+        stage=stage,
+        labels=labels,
+        confidence=confidence,
+        sensor=sensor,
+        data_stats=data_stats,
+        batch=batch,
+        workers=workers,
+        device=device,
+        resume=resume,
+        init=init,
+        width=width,
+        n_scans=scans,
+        lr=lr,
+        seed=seed,
+        augment=not no_augment,
+        progress=RichProgress(console, disable=quiet or not main_rank),
+    )
+    if not main_rank:
+        return
+    best = "-" if r.best_val is None else f"{100 * r.best_val:.2f}"
+    console.print(
+        f"train: {len(r.history)} epochs ({r.resumed_from} resumed) in {r.seconds:.0f} s; best validation {best} "
+        f"at epoch {r.best_epoch} -> {r.out} (state: {r.state_path})"
+    )

@@ -1,0 +1,170 @@
+"""segment: per-point moving / static labels for every scan of a store, by the SG-MOS network or the geometric
+method, as SemanticKITTI .label files (9 static, 251 moving, original point order); resumable.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sgmos_tools.errors import CheckpointError, ConfigError
+from sgmos_tools.io.predictions import is_predicted, prepare_predictions_dir, read_prediction, write_prediction
+from sgmos_tools.labels import MOS_MOVING, PRED_MOVING
+from sgmos_tools.store import SequenceStore, open_store
+
+from .progress import NullProgress, Progress
+
+METHOD_NETWORK = "network"
+METHOD_GEOMETRIC = "geometric"
+
+
+@dataclass
+class SegmentResult:
+    scans: int
+    moving_points: int
+    total_points: int
+    skipped: int
+    seconds: float
+    out_dir: Path
+
+    @property
+    def moving_fraction(self) -> float:
+        return self.moving_points / max(self.total_points, 1)
+
+    @property
+    def scans_per_second(self) -> float:
+        return (self.scans - self.skipped) / max(self.seconds, 1e-9)
+
+
+def network_meta(store: SequenceStore, meta: dict[str, Any], digest: str) -> dict[str, Any]:
+    """What decides a network prediction: the checkpoint's content and the store's."""
+    return {
+        "method": METHOD_NETWORK,
+        "checkpoint_sha256": digest,
+        "config": meta.get("config"),
+        "store_digest": store.manifest.get("params_digest"),
+        "poses_source": store.manifest.get("poses_source"),
+        "scans": len(store),
+    }
+
+
+def _check_sensor(store: SequenceStore, model: Any, model_path: Path) -> None:
+    s, m = store.sensor, model.sensor
+    if (s.H, s.W) != (m.H, m.W):
+        raise CheckpointError(
+            model_path, f"network is for {m.H}x{m.W} range images, the store holds {s.H}x{s.W} ({s.name})"
+        )
+    if (s.fov_up, s.fov_down) != (m.fov_up, m.fov_down):
+        raise CheckpointError(
+            model_path,
+            f"network's sensor field of view {m.fov_down}..{m.fov_up} differs from the store's "
+            f"{s.fov_down}..{s.fov_up}",
+        )
+
+
+def segment_store(
+    store: SequenceStore | str | Path,
+    out_dir: str | Path | None = None,
+    *,
+    model_path: str | Path,
+    device: str = "auto",
+    batch: int = 4,
+    workers: int = 0,
+    force: bool = False,
+    progress: Progress | None = None,
+    save_prob: bool = False,
+) -> SegmentResult:
+    """Run the SG-MOS checkpoint over every scan not yet predicted and write one .label per scan into ``out_dir``
+    (default: the store's predictions/); with ``save_prob`` also NNNNNN.prob.npy (moving probability, float16)."""
+    from sgmos_tools.models.checkpoint import file_sha256, load_checkpoint
+    from sgmos_tools.training.distributed import resolve_device
+    from sgmos_tools.training.inference import predict_store
+
+    progress = progress or NullProgress()
+    t0 = time.perf_counter()
+    if not isinstance(store, SequenceStore):
+        store = open_store(store)
+    if batch < 1:
+        raise ConfigError("--batch must be at least 1")
+    model_path = Path(model_path)
+    dev = resolve_device(device)
+    model, meta = load_checkpoint(model_path, device=dev)
+    _check_sensor(store, model, model_path)
+    out = Path(out_dir) if out_dir is not None else store.predictions_dir
+    params = network_meta(store, meta, file_sha256(model_path))
+    params["save_prob"] = bool(save_prob)
+    prepare_predictions_dir(out, params, force=force)
+
+    todo = [t for t, name in enumerate(store.names) if not is_predicted(out, name)]
+    done = [t for t in range(len(store)) if t not in set(todo)]
+    moving = total = 0
+    for t in done:
+        n = store.num_points(t)
+        moving += int(np.count_nonzero(read_prediction(out, store.names[t], expected=n) == PRED_MOVING))
+        total += n
+    with progress.task("segment (network)", total=len(store)) as bar:
+        bar.advance(len(done))
+        for p in predict_store(model, store, todo, device=dev, batch=batch, workers=workers):
+            write_prediction(out, store.names[p.t], p.mos, p.moving_prob if save_prob else None)
+            moving += int(np.count_nonzero(p.mos == MOS_MOVING))
+            total += p.mos.size
+            bar.advance()
+    return SegmentResult(len(store), moving, total, len(done), time.perf_counter() - t0, out)
+
+
+def segment(
+    store: SequenceStore | str | Path,
+    out_dir: str | Path | None = None,
+    *,
+    method: str | None = None,
+    model_path: str | Path | None = None,
+    device: str = "auto",
+    batch: int = 4,
+    workers: int = 0,
+    force: bool = False,
+    save_prob: bool = False,
+    progress: Progress | None = None,
+) -> SegmentResult:
+    """Either method behind one call: network when a checkpoint is given (or asked for), else geometric."""
+    method = method or (METHOD_NETWORK if model_path is not None else METHOD_GEOMETRIC)
+    if method == METHOD_NETWORK:
+        if model_path is None:
+            raise ConfigError("--method network needs --model ckpt.pt (train one with `sgmos-tools train`)")
+        return segment_store(
+            store,
+            out_dir,
+            model_path=model_path,
+            device=device,
+            batch=batch,
+            workers=workers,
+            force=force,
+            progress=progress,
+            save_prob=save_prob,
+        )
+    if method != METHOD_GEOMETRIC:
+        raise ConfigError(f"--method must be network or geometric, got {method!r}")
+    if model_path is not None:
+        raise ConfigError("--model is used by --method network only")
+    return run_geometric(store, out_dir, force=force, progress=progress)
+
+
+def run_geometric(
+    store: SequenceStore | str | Path,
+    out_dir: str | Path | None = None,
+    *,
+    force: bool = False,
+    progress: Progress | None = None,
+    **params: Any,
+) -> SegmentResult:
+    """The GEO helper's model-free method, imported only when used."""
+    try:
+        from .segment_geometric import segment_geometric
+    except ImportError as e:
+        raise ConfigError(
+            f"the geometric method is not available in this installation ({e}); use --model ckpt.pt"
+        ) from None
+    return segment_geometric(store, out_dir, force=force, progress=progress, **params)

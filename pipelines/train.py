@@ -1,0 +1,288 @@
+"""train: the SG-MOS network from sequence stores (MOS module, or the semantic module with --stage semantic).
+
+Labels come from the stores' ground truth, from any predictions folder, or (self-training) from the geometric
+method run first into STORE/predictions-geometric/. The same call runs on the CPU, one GPU, or under torchrun
+(DistributedDataParallel: each process reads its share of every epoch, rank 0 validates and writes).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sgmos_tools.errors import ConfigError, InputError
+from sgmos_tools.store import SequenceStore, open_store
+
+from .progress import NullProgress, Progress
+
+GEOMETRIC_DIR = "predictions-geometric"
+
+
+@dataclass
+class TrainResult:
+    out: Path
+    state_path: Path
+    history: list[dict[str, Any]]
+    best_val: float | None
+    best_epoch: int | None
+    class_weights: list[float]
+    seconds: float
+    resumed_from: int = 0
+    labels: list[str] = field(default_factory=list)
+
+
+def state_path_for(out: Path) -> Path:
+    """Where the training state of ``out`` goes: ckpt.pt -> ckpt.state.pt."""
+    return out.with_name(out.stem + ".state.pt")
+
+
+def resolve_labels(
+    stores: list[SequenceStore],
+    labels: str,
+    *,
+    confidence: float | None,
+    progress: Progress,
+    geometric_params: dict[str, Any] | None = None,
+) -> list[Any]:
+    """One PointLabels per store: ground truth, geometric (run first, resumable) or a predictions folder."""
+    from sgmos_tools.training.dataset import GROUND_TRUTH, PointLabels
+
+    if labels == GROUND_TRUTH:
+        return [PointLabels(s) for s in stores]
+    if labels == "geometric":
+        from .segment import run_geometric
+
+        out = []
+        for s in stores:
+            folder = s.root / GEOMETRIC_DIR
+            run_geometric(s, folder, force=False, progress=progress, **(geometric_params or {}))
+            out.append(PointLabels(s, folder, confidence=confidence))
+        return out
+    folder = Path(labels)
+    if not folder.is_dir():
+        raise InputError(folder, "labels folder not found (or give ground-truth / geometric)")
+    if len(stores) == 1 and any(folder.glob("*.label")):
+        return [PointLabels(stores[0], folder, confidence=confidence)]
+    out = []
+    for s in stores:
+        sub = folder / s.root.name
+        if not sub.is_dir():
+            raise InputError(sub, f"no labels folder for store {s.root.name} (expected {folder}/<store name>/)")
+        out.append(PointLabels(s, sub, confidence=confidence))
+    return out
+
+
+def _sensor_for(stores: list[SequenceStore], sensor: str | None, data_stats: bool) -> Any:
+    from sgmos_tools.sensors import get_sensor
+
+    base = stores[0].sensor
+    for s in stores[1:]:
+        if (s.sensor.H, s.sensor.W, s.sensor.fov_up, s.sensor.fov_down) != (
+            base.H,
+            base.W,
+            base.fov_up,
+            base.fov_down,
+        ):
+            raise ConfigError(f"store {s.root} has sensor {s.sensor.name}, {stores[0].root} has {base.name}")
+    if sensor is not None:
+        chosen = get_sensor(sensor)
+        if (chosen.H, chosen.W) != (base.H, base.W):
+            raise ConfigError(f"--sensor {chosen.name} is {chosen.H}x{chosen.W}, the stores hold {base.H}x{base.W}")
+        base = chosen
+    if data_stats:
+        stats = [s.stats for s in stores if s.stats]
+        if not stats:
+            raise ConfigError("--data-stats: the stores carry no statistics")
+        w = np.array([st.get("pixels", 1) for st in stats], dtype=np.float64)
+        means = np.average([st["means"] for st in stats], axis=0, weights=w)
+        stds = np.average([st["stds"] for st in stats], axis=0, weights=w)
+        base = base.with_stats(tuple(means.tolist()), tuple(np.maximum(stds, 1e-3).tolist()))
+    return base
+
+
+def make_validator(val: SequenceStore | None, stage: str, device: Any, batch: int) -> Any:
+    """Validation figure per epoch: point-level moving IoU after the kNN vote (what `segment` + `evaluate` give)
+    for mos; pixel-level mean IoU over the 19 classes present for semantic; None without a validation store."""
+    if val is None:
+        return lambda model: None
+    if not val.has_labels:
+        raise InputError(val.root, "validation store has no ground-truth labels")
+
+    if stage == "mos":
+        from sgmos_tools.metrics import ConfusionMOS
+        from sgmos_tools.training.inference import predict_store
+
+        def validate_mos(model: Any) -> float | None:
+            conf = ConfusionMOS()
+            for p in predict_store(model, val, device=device, batch=batch):
+                gt = val.labels(p.t)
+                assert gt is not None
+                from sgmos_tools.labels import to_mos
+
+                conf.add_mos(p.mos, to_mos(gt))
+            iou = conf.iou_moving
+            return 0.0 if np.isnan(iou) else float(iou)
+
+        return validate_mos
+
+    import torch
+
+    from sgmos_tools.labels import NUM_SEMANTIC
+    from sgmos_tools.training.dataset import MOSDataset
+
+    ds = MOSDataset([val], n_scans=1, stage="semantic")
+
+    @torch.no_grad()
+    def validate_semantic(model: Any) -> float | None:
+        was = model.training
+        model.eval()
+        inter = np.zeros(NUM_SEMANTIC)
+        union = np.zeros(NUM_SEMANTIC)
+        for i in range(len(ds)):
+            s = ds[i]
+            x = model.normalise(s["ranges"][:1].to(device))
+            pred = model.semantic(x).argmax(1)[0].cpu().numpy()
+            gt = s["target"].numpy()
+            keep = gt > 0
+            for c in range(1, NUM_SEMANTIC):
+                p, g = (pred == c) & keep, gt == c
+                inter[c] += np.count_nonzero(p & g)
+                union[c] += np.count_nonzero(p | g)
+        model.train(was)
+        present = union[1:] > 0
+        return float((inter[1:][present] / union[1:][present]).mean()) if present.any() else 0.0
+
+    return validate_semantic
+
+
+def train(
+    stores: list[str | Path],
+    out: str | Path,
+    *,
+    val: str | Path | None = None,
+    epochs: int = 1,
+    stage: str = "mos",
+    labels: str = "ground-truth",
+    confidence: float | None = None,
+    sensor: str | None = None,
+    data_stats: bool = False,
+    batch: int = 8,
+    workers: int = 2,
+    device: str = "auto",
+    resume: str | Path | None = None,
+    init: str | Path | None = None,
+    width: int = 32,
+    n_scans: int = 2,
+    lr: float = 0.01,
+    seed: int = 0,
+    augment: bool = True,
+    amp: bool = True,
+    progress: Progress | None = None,
+) -> TrainResult:
+    """Train SG-MOS and keep the checkpoint with the best validation figure at ``out`` (the last one without
+    ``val``); ``out`` with .state.pt beside it holds the training state after every epoch for ``resume``."""
+    import torch
+
+    from sgmos_tools.models.checkpoint import load_checkpoint, save_checkpoint
+    from sgmos_tools.models.sgmos import SGMOS
+    from sgmos_tools.sensors import Sensor
+    from sgmos_tools.training.augment import Augmenter
+    from sgmos_tools.training.dataset import MOSDataset
+    from sgmos_tools.training.distributed import destroy, init_process_group, resolve_device, world_from_env
+    from sgmos_tools.training.loop import TrainConfig, load_state, run_training
+    from sgmos_tools.training.loss import class_weights
+
+    progress = progress or NullProgress()
+    t0 = time.perf_counter()
+    out = Path(out)
+    if out.suffix != ".pt":
+        raise ConfigError(f"--out must name a .pt file, got {out}")
+    cfg = TrainConfig(epochs=epochs, batch=batch, workers=workers, lr=lr, stage=stage, seed=seed, amp=amp)
+    cfg.check()
+    if stage == "semantic" and labels != "ground-truth":
+        raise ConfigError("--stage semantic trains on ground-truth semantic labels only")
+    if resume is not None and init is not None:
+        raise ConfigError("give --resume or --init, not both")
+    dist = world_from_env()
+    dev = resolve_device(device, dist)
+    init_process_group(dist, dev)
+    try:
+        train_stores = [open_store(s) for s in stores]
+        val_store = open_store(val) if val is not None else None
+        sens = _sensor_for(train_stores, sensor, data_stats)
+        point_labels = resolve_labels(train_stores, labels, confidence=confidence, progress=progress)
+        torch.manual_seed(seed)
+        state = None
+        if resume is not None:
+            state = load_state(resume)
+            mc = dict(state["model_config"])
+            model = SGMOS(Sensor.from_dict(dict(state["sensor"])), int(mc.pop("n_scans")), **mc)
+            model.load_state_dict(state["model"])
+            cfg = TrainConfig(**{**state["config"], "epochs": epochs, "workers": workers})
+        elif init is not None:
+            model, _ = load_checkpoint(init)
+        else:
+            model = SGMOS(sens, n_scans, width=width)
+        if val_store is not None and (val_store.sensor.H, val_store.sensor.W) != (model.sensor.H, model.sensor.W):
+            raise ConfigError(f"validation store {val_store.root} holds {val_store.sensor.H}x{val_store.sensor.W}")
+        model = model.to(dev)
+        ds = MOSDataset(
+            train_stores,
+            labels=point_labels,
+            n_scans=model.n_scans if cfg.stage == "mos" else 1,
+            stage=cfg.stage,
+            augment=Augmenter(seed=seed) if augment else None,
+        )
+        if state is not None:
+            weights = torch.tensor(state["weights"], dtype=torch.float32)
+        else:
+            counts = ds.class_counts()
+            if cfg.stage == "mos" and counts[2] == 0:
+                progress.log("warning: the training labels hold no moving points")
+            weights = class_weights(counts)
+        provenance: dict[str, Any] = {
+            "stage": cfg.stage,
+            "train": [str(s.root) for s in train_stores],
+            "val": None if val_store is None else str(val_store.root),
+            "labels": labels,
+            "confidence": confidence,
+            "init": None if init is None else str(init),
+            "config": asdict(cfg),
+            "class_weights": weights.tolist(),
+            "world_size": dist.world,
+            "device": str(dev),
+        }
+
+        def on_best(m: Any, rec: Any) -> None:
+            save_checkpoint(out, m, provenance={**provenance, "epoch": rec.epoch, "val": rec.val, "loss": rec.loss})
+
+        outcome = run_training(
+            model,
+            ds,
+            cfg,
+            weights=weights,
+            device=dev,
+            state_path=state_path_for(out),
+            validate=make_validator(val_store, cfg.stage, dev, batch),
+            on_best=on_best,
+            resume=state,
+            dist=dist,
+            progress=progress,
+        )
+    finally:
+        destroy(dist)
+    return TrainResult(
+        out=out,
+        state_path=state_path_for(out),
+        history=[asdict(h) for h in outcome.history],
+        best_val=outcome.best_val,
+        best_epoch=outcome.best_epoch,
+        class_weights=[float(w) for w in weights.tolist()],
+        seconds=time.perf_counter() - t0,
+        resumed_from=outcome.start_epoch,
+        labels=[labels] * len(stores),
+    )
