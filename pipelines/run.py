@@ -36,6 +36,7 @@ class SequenceRun:
     map_points: int | None
     method: str
     stage_seconds: dict[str, float] = field(default_factory=dict)
+    extra_files: list[Path] = field(default_factory=list)  # e.g. the map's metadata
 
     @property
     def moving_fraction(self) -> float:
@@ -58,6 +59,7 @@ class RunResult:
             out += [s.store, s.predictions]
             if s.map_path is not None:
                 out.append(s.map_path)
+            out += s.extra_files
         return out
 
     def as_dict(self) -> dict[str, Any]:
@@ -183,10 +185,12 @@ def run_all(
         )  # fmt: skip
         map_path = map_points = None
         map_sec = 0.0
+        extra: list[Path] = []
         if map:
             map_path = out / ("map.ply" if len(stores) == 1 else f"{store.root.name}-map.ply")
             res, map_sec = _timed(lambda s=store, p=map_path: _build_map(s, p, voxel=voxel, progress=progress))
             map_path, map_points = Path(res.out), int(res.map_points)
+            extra = [Path(res.meta)] if getattr(res, "meta", None) else []
             warnings += list(getattr(res, "warnings", []))
         stages = {"preprocess": pre_sec / len(stores), "segment": seg_sec, "build-map": map_sec}
         totals["segment"] += seg_sec
@@ -203,6 +207,7 @@ def run_all(
                 map_points=map_points,
                 method=method,
                 stage_seconds=stages,
+                extra_files=extra,
             )
         )
     return RunResult(out, runs, time.perf_counter() - t0, totals, warnings)
