@@ -167,6 +167,10 @@ def preprocess_source(
 
     if not records:
         raise InputError(source.path, "holds no scans")
+    warnings.extend(getattr(source, "warnings", []))  # log sources: damage, duplicates, missing fields
+    check_sensor = getattr(source, "check_sensor", None)
+    if check_sensor is not None:
+        warnings.extend(check_sensor(sensor))
     if poses_source == "dataset":
         final_poses = dataset_poses
     elif poses_source == "kiss-icp":

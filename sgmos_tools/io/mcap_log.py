@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import itertools
+import os
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 from types import TracebackType
@@ -64,6 +65,9 @@ class McapLogWriter:
     def close(self) -> None:
         self._writer.finish()
         self._stack.close()
+        umask = os.umask(0)
+        os.umask(umask)
+        self.path.chmod(0o666 & ~umask)  # the temporary file was private (mkstemp); give the log normal rights
 
     def abort(self) -> None:
         """Drop the temporary file (nothing is left at ``path``)."""
@@ -144,3 +148,97 @@ def write_mcap_scans(
         for scan in scans:
             w.write(scan, next(pose_iter))
     return Path(path)
+
+
+class McapBackend:
+    """Streams the raw messages of an MCAP file in file order; decodes ROS 2 CDR and ROS 1 on demand.
+
+    An MCAP without a usable summary (unindexed, or cut short) is read linearly up to the damage, and the damage
+    is recorded in ``warnings`` instead of raised.
+    """
+
+    kind = "mcap"
+
+    def __init__(self, path: Path) -> None:
+        from mcap.reader import SeekingReader
+        from mcap_ros1.decoder import DecoderFactory as Ros1Decoders
+        from mcap_ros2.decoder import DecoderFactory as Ros2Decoders
+
+        self.path = path
+        self.warnings: list[str] = []
+        self._factories = [Ros2Decoders(), Ros1Decoders()]
+        self._decoders: dict[int, Any] = {}
+        self.summary = None
+        try:
+            with path.open("rb") as f:
+                self.summary = SeekingReader(f).get_summary()
+        except Exception as e:  # a damaged footer raises whatever the parser hit; all mean "no summary"
+            self._warn(f"no readable summary ({type(e).__name__}: {e}); reading the file linearly")
+        if self.summary is not None and not self.summary.chunk_indexes and self.summary.statistics is None:
+            self.summary = None
+
+    def _warn(self, text: str) -> None:
+        msg = f"{self.path.name}: {text}"
+        if msg not in self.warnings:
+            self.warnings.append(msg)
+
+    def topic_counts(self) -> dict[str, tuple[str, int | None]] | None:
+        """topic -> (message type, count) from the summary, or None when the file has none."""
+        s = self.summary
+        if s is None:
+            return None
+        counts = s.statistics.channel_message_counts if s.statistics is not None else {}
+        out: dict[str, tuple[str, int | None]] = {}
+        for cid, ch in s.channels.items():
+            typ = s.schemas[ch.schema_id].name if ch.schema_id in s.schemas else "?"
+            n = counts.get(cid) if s.statistics is not None else None
+            prev = out.get(ch.topic)
+            total = n if prev is None or prev[1] is None or n is None else prev[1] + n
+            out[ch.topic] = (typ, total)
+        return out
+
+    def time_range_ns(self) -> tuple[int, int] | None:
+        st = self.summary.statistics if self.summary is not None else None
+        return (st.message_start_time, st.message_end_time) if st is not None and st.message_count else None
+
+    def messages(self, topics: set[str] | None = None) -> Iterator[tuple[str, str, int, bytes, Any]]:
+        """(topic, type, log time ns, raw bytes, decode handle) in file order, up to any damage."""
+        from mcap.reader import NonSeekingReader, SeekingReader
+
+        n = 0
+        with self.path.open("rb") as f:
+            try:
+                if self.summary is not None and self.summary.chunk_indexes:
+                    it = SeekingReader(f).iter_messages(topics=topics, log_time_order=False)
+                else:
+                    it = NonSeekingReader(f).iter_messages(topics=topics, log_time_order=False)
+                for schema, channel, message in it:
+                    n += 1
+                    yield (
+                        channel.topic,
+                        schema.name if schema else "?",
+                        message.log_time,
+                        message.data,
+                        (
+                            schema,
+                            channel,
+                        ),
+                    )
+            except Exception as e:  # truncated / corrupt data: keep what was read, report the damage
+                self._warn(f"damaged after {n} messages ({type(e).__name__}: {e}); read up to the damage")
+
+    def decode(self, data: bytes, handle: Any) -> Any:
+        schema, channel = handle
+        dec = self._decoders.get(channel.id)
+        if dec is None:
+            for fac in self._factories:
+                dec = fac.decoder_for(channel.message_encoding, schema)
+                if dec is not None:
+                    break
+            if dec is None:
+                raise ValueError(f"no decoder for {channel.message_encoding!r} messages on {channel.topic}")
+            self._decoders[channel.id] = dec
+        return dec(data)
+
+    def encoding(self, handle: Any) -> str:
+        return "ros1" if handle[1].message_encoding == "ros1" else "cdr"

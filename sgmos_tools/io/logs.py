@@ -1,0 +1,327 @@
+"""Robot logs (MCAP, ROS 2 bags, ROS 1 bags) as a :class:`ScanSource` of one PointCloud2 topic, and log summaries.
+
+Streaming: messages are read in file order and decoded one at a time; a small window (``REORDER_WINDOW``
+messages, kept as raw bytes) puts out-of-order messages back in time order. Messages later than the window can
+repair, and duplicates (same time as the previous scan), are dropped and reported in ``warnings``. Scan times
+come from header.stamp (default) or the log time (``time_source='log'``).
+"""
+
+from __future__ import annotations
+
+import heapq
+import struct
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import ConfigError, InputError
+from ..sensors import Sensor
+from .pointcloud2 import decode_cloud
+from .ros_msgs import POINTCLOUD2, POSE_TYPES, normalize_type
+from .sensor_guess import SensorEvidence, fit_warnings, sensor_evidence
+from .source import Scan
+
+REORDER_WINDOW = 16
+TIME_SOURCES = ("header", "log")
+_EVIDENCE_SCANS = 5
+
+
+def open_backend(path: Path, kind: str) -> Any:
+    if kind == "mcap":
+        from .mcap_log import McapBackend
+
+        if path.is_dir():
+            files = sorted(path.glob("*.mcap"))
+            if len(files) != 1:
+                raise InputError(path, f"holds {len(files)} .mcap files; give one of them")
+            path = files[0]
+        return McapBackend(path)
+    from .rosbag_log import RosbagBackend
+
+    return RosbagBackend(path)
+
+
+def header_stamp_ns(data: bytes, encoding: str) -> int | None:
+    """header.stamp of a serialised message whose first field is a std_msgs/Header, without decoding it.
+
+    ROS 1: uint32 seq, uint32 secs, uint32 nsecs; CDR: 4-byte encapsulation, int32 sec, uint32 nanosec.
+    """
+    if len(data) < 12:
+        return None
+    if encoding == "ros1":
+        sec, nsec = struct.unpack_from("<II", data, 4)
+    else:
+        little = data[1] & 1
+        sec, nsec = struct.unpack_from("<iI" if little else ">iI", data, 4)
+    return sec * 1_000_000_000 + nsec
+
+
+def topic_table(backend: Any) -> tuple[dict[str, tuple[str, int]], tuple[int, int] | None]:
+    """topic -> (type, count) and the log's time range (ns): from the summary, else by reading the log once."""
+    counts = backend.topic_counts()
+    if counts is not None and all(n is not None for _, n in counts.values()):
+        return counts, backend.time_range_ns()
+    table: dict[str, list[Any]] = {}
+    t0, t1 = None, None
+    for topic, typ, log_ns, _data, _h in backend.messages(None):
+        entry = table.setdefault(topic, [typ, 0])
+        entry[1] += 1
+        t0 = log_ns if t0 is None else min(t0, log_ns)
+        t1 = log_ns if t1 is None else max(t1, log_ns)
+    return {k: (v[0], v[1]) for k, v in table.items()}, (None if t0 is None else (t0, t1))
+
+
+def choose_cloud_topic(path: Path, table: dict[str, tuple[str, int]], topic: str | None) -> str:
+    clouds = {t: n for t, (typ, n) in table.items() if normalize_type(typ) == POINTCLOUD2}
+    listing = ", ".join(f"{t} ({n} messages)" for t, n in sorted(clouds.items()))
+    if topic is not None:
+        if topic not in table:
+            raise InputError(path, f"has no topic {topic!r}; PointCloud2 topics: {listing or 'none'}")
+        if topic not in clouds:
+            raise InputError(path, f"topic {topic} is {table[topic][0]}, not sensor_msgs/PointCloud2")
+        return topic
+    if len(clouds) == 1:
+        return next(iter(clouds))
+    if not clouds:
+        others = ", ".join(f"{t} ({typ})" for t, (typ, _) in sorted(table.items()))
+        raise InputError(path, f"has no sensor_msgs/PointCloud2 topic (topics: {others or 'none'})")
+    raise InputError(path, f"has several PointCloud2 topics, choose one with --topic: {listing}")
+
+
+class LogSource:
+    """One PointCloud2 topic of a log, in time order; see the module docstring for ordering and warnings."""
+
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        kind: str,
+        topic: str | None = None,
+        frames: slice | None = None,
+        time_source: str = "header",
+        poses_topic: str | None = None,
+    ) -> None:
+        if time_source not in TIME_SOURCES:
+            raise ConfigError(f"--time must be 'header' or 'log', not {time_source!r}")
+        self.path = Path(path)
+        self._kind = kind
+        self.backend = open_backend(self.path, kind)
+        self.warnings: list[str] = self.backend.warnings
+        self.table, self.time_range_ns = topic_table(self.backend)
+        self.topic = choose_cloud_topic(self.path, self.table, topic)
+        self.time_source = time_source
+        self.frames = frames
+        self.poses_topic = poses_topic
+        if poses_topic is not None:
+            if poses_topic not in self.table:
+                raise InputError(self.path, f"has no poses topic {poses_topic!r}")
+            if normalize_type(self.table[poses_topic][0]) not in POSE_TYPES:
+                raise InputError(
+                    self.path,
+                    f"poses topic {poses_topic} is {self.table[poses_topic][0]}; "
+                    "expected tf2_msgs/TFMessage, nav_msgs/Odometry or geometry_msgs/PoseStamped",
+                )
+        self._first: Any = None
+        self._evidence: list[SensorEvidence] = []
+        self._poses: np.ndarray | None = None
+        self._stamps: np.ndarray | None = None
+
+    @property
+    def kind(self) -> str:
+        return self._kind
+
+    def _warn(self, text: str) -> None:
+        if text not in self.warnings:
+            self.warnings.append(text)
+
+    @property
+    def message_count(self) -> int:
+        return int(self.table[self.topic][1])
+
+    def __len__(self) -> int:
+        n = self.message_count
+        return len(range(n)[self.frames]) if self.frames is not None else n
+
+    def _first_message(self) -> Any:
+        if self._first is None:
+            for _topic, _typ, _t, data, handle in self.backend.messages({self.topic}):
+                self._first = self.backend.decode(data, handle)
+                break
+        return self._first
+
+    @property
+    def has_labels(self) -> bool:
+        first = self._first_message()
+        return first is not None and any(str(f.name) == "label" for f in first.fields)
+
+    @property
+    def points_ref(self) -> str | None:
+        return None
+
+    def _ordered(self) -> Iterator[tuple[int, int, bytes, Any]]:
+        """(index, time ns, raw bytes, handle) of the cloud topic in time order (module docstring)."""
+        use_log = self.time_source == "log"
+        heap: list[tuple[int, int, bytes, Any]] = []
+        last: int | None = None
+        newest: int | None = None
+        dup = late = fixed = 0
+        index = 0
+
+        def emit(item: tuple[int, int, bytes, Any]) -> Iterator[tuple[int, int, bytes, Any]]:
+            nonlocal last, dup, late, index
+            key = item[0]
+            if last is not None and key == last:
+                dup += 1
+                return
+            if last is not None and key < last:
+                late += 1
+                return
+            last = key
+            yield index, key, item[2], item[3]
+            index += 1
+
+        for seq, (_topic, _typ, log_ns, data, handle) in enumerate(self.backend.messages({self.topic})):
+            key = log_ns if use_log else header_stamp_ns(data, self.backend.encoding(handle))
+            if key is None:
+                raise InputError(self.path, f"message {seq} on {self.topic} is too short to hold a header")
+            if newest is not None and key < newest:
+                fixed += 1
+            newest = key if newest is None else max(newest, key)
+            heapq.heappush(heap, (key, seq, data, handle))
+            if len(heap) > REORDER_WINDOW:
+                yield from emit(heapq.heappop(heap))
+        while heap:
+            yield from emit(heapq.heappop(heap))
+        where = f"{self.path.name} {self.topic}"
+        if fixed - late > 0:
+            self._warn(f"{where}: {fixed - late} out-of-order messages put back in time order")
+        if late:
+            self._warn(f"{where}: {late} messages more than {REORDER_WINDOW} places out of order dropped")
+        if dup:
+            self._warn(f"{where}: {dup} duplicate messages (same {self.time_source} time as the previous) dropped")
+
+    def _selected(self) -> Iterator[tuple[int, int, bytes, Any]]:
+        start, stop, step = (0, None, 1) if self.frames is None else self.frames.indices(self.message_count)
+        for item in self._ordered():
+            i = item[0]
+            if stop is not None and i >= stop:
+                break
+            if i >= start and (i - start) % step == 0:
+                yield item
+
+    def scan_stamps(self) -> np.ndarray:
+        """The selected scans' times in seconds (one pass over the topic without decoding the clouds)."""
+        if self._stamps is None:
+            self._stamps = np.array([k * 1e-9 for _i, k, _d, _h in self._selected()], dtype=np.float64)
+        return self._stamps
+
+    def __iter__(self) -> Iterator[Scan]:
+        labels_expected = self.has_labels
+        for i, key, data, handle in self._selected():
+            msg = self.backend.decode(data, handle)
+            stamp = key * 1e-9
+            try:
+                cloud = decode_cloud(msg, scan_stamp=stamp)
+            except InputError as e:
+                raise InputError(self.path, f"{self.topic} message {i}: {e.problem}") from None
+            for w in cloud.warnings:
+                self._warn(f"{self.path.name} {self.topic}: {w}")
+            if labels_expected and cloud.labels is None:
+                raise InputError(self.path, f"{self.topic} message {i} has no label field (the first one has)")
+            if cloud.points.shape[0] == 0:
+                self._warn(f"{self.path.name} {self.topic}: scans without a valid point skipped")
+                continue
+            if len(self._evidence) < _EVIDENCE_SCANS:
+                rows = int(msg.height) if int(msg.height) > 1 else None
+                self._evidence.append(sensor_evidence(cloud.points, ring=cloud.ring, rows=rows))
+            yield Scan(
+                name=f"{i:06d}",
+                points=cloud.points,
+                stamp=stamp,
+                labels=cloud.labels if labels_expected else None,
+                point_times=cloud.point_times,
+            )
+
+    def sensor_evidence(self) -> SensorEvidence | None:
+        """What the first scans read say about the sensor (median over up to five scans)."""
+        if not self._evidence:
+            return None
+        ev = self._evidence
+        beams = int(np.median([e.beams for e in ev]))
+        return SensorEvidence(
+            float(np.median([e.beams_raw for e in ev])),
+            beams,
+            float(np.median([e.fov_up for e in ev])),
+            float(np.median([e.fov_down for e in ev])),
+            ev[0].source,
+        )
+
+    def check_sensor(self, sensor: Sensor) -> list[str]:
+        """Warnings when the scans read so far do not fit ``sensor`` (called by preprocess after the scans)."""
+        ev = self.sensor_evidence()
+        return fit_warnings(ev, sensor) if ev is not None else []
+
+    def dataset_poses(self) -> np.ndarray | None:
+        """With ``poses_topic``: its poses interpolated to the scan times (first scan = identity), else None."""
+        if self.poses_topic is None:
+            return None
+        if self._poses is None:
+            from .log_poses import poses_at
+
+            frame = str(self._first_message().header.frame_id)
+            self._poses = poses_at(self, self.poses_topic, self.scan_stamps(), cloud_frame=frame)
+        return self._poses
+
+    def describe(self) -> dict[str, Any]:
+        return {
+            "kind": self.kind,
+            "path": str(self.path.resolve()),
+            "topic": self.topic,
+            "messages": self.message_count,
+            "time_source": self.time_source,
+            "poses_topic": self.poses_topic,
+            "frames": None if self.frames is None else [self.frames.start, self.frames.stop, self.frames.step],
+        }
+
+
+def open_log(
+    path: str | Path,
+    *,
+    kind: str,
+    topic: str | None = None,
+    frames: slice | None = None,
+    time_source: str = "header",
+    poses_topic: str | None = None,
+) -> LogSource:
+    """The scan source of one PointCloud2 topic of a log (called by :func:`sgmos_tools.io.detect.open_sources`)."""
+    return LogSource(path, kind=kind, topic=topic, frames=frames, time_source=time_source, poses_topic=poses_topic)
+
+
+def log_info(path: str | Path) -> dict[str, Any]:
+    """Topics (type, message count), time range and duration of a log, and which topic preprocess would take."""
+    from .detect import guess_kind
+
+    path = Path(path)
+    kind = guess_kind(path)
+    backend = open_backend(path, kind)
+    table, trange = topic_table(backend)
+    clouds = [t for t, (typ, _) in table.items() if normalize_type(typ) == POINTCLOUD2]
+    info: dict[str, Any] = {
+        "kind": kind,
+        "path": str(path),
+        "topics": [{"topic": t, "type": typ, "messages": n} for t, (typ, n) in sorted(table.items())],
+        "messages": sum(n for _, n in table.values()),
+        "start_s": None if trange is None else trange[0] * 1e-9,
+        "end_s": None if trange is None else trange[1] * 1e-9,
+        "duration_s": None if trange is None else (trange[1] - trange[0]) * 1e-9,
+        "pointcloud_topics": clouds,
+        "pose_topics": [t for t, (typ, _) in table.items() if normalize_type(typ) in POSE_TYPES],
+        "indexed": getattr(backend, "summary", True) is not None,
+    }
+    if len(clouds) == 1:
+        info["default_topic"] = clouds[0]
+    if backend.warnings:
+        info["warnings"] = list(backend.warnings)
+    return info

@@ -1,0 +1,160 @@
+"""ROS 1 .bag files and ROS 2 bags (folder with metadata.yaml, or a bare .db3) through rosbags 0.11.
+
+A reader backend for :mod:`sgmos_tools.io.logs` and a writer (tests and fixtures) for both bag formats.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import shutil
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import numpy as np
+
+from ..errors import InputError
+from .pointcloud2 import PackedCloud, pack_cloud, scan_columns
+from .ros_msgs import POINTCLOUD2, POSE_STAMPED, cloud_message, pose_message, serialize, typestore
+from .source import Scan
+
+
+def bag_paths(path: Path) -> Path:
+    """The path rosbags should open: a .db3 inside a bag folder opens the folder (split bags)."""
+    if path.suffix == ".db3" and (path.parent / "metadata.yaml").is_file():
+        return path.parent
+    return path
+
+
+class RosbagBackend:
+    """Streams raw messages of a ROS 1 or ROS 2 bag in rosbags' (log time) order; decodes on demand."""
+
+    def __init__(self, path: Path) -> None:
+        from rosbags.highlevel import AnyReader
+
+        self.path = path
+        self.warnings: list[str] = []
+        self.is_ros1 = path.suffix == ".bag"
+        self.kind = "ros1-bag" if self.is_ros1 else "ros2-bag"
+        self._open_path = bag_paths(path)
+        self._default = typestore("ros1" if self.is_ros1 else "ros2")
+        try:
+            self._reader = AnyReader([self._open_path], default_typestore=self._default)
+            self._reader.open()
+        except Exception as e:  # rosbags raises its own errors, sqlite3's and OSError: all mean unreadable
+            raise InputError(path, f"cannot open bag: {type(e).__name__}: {e}".splitlines()[0]) from None
+
+    def close(self) -> None:
+        with contextlib.suppress(Exception):
+            self._reader.close()
+
+    def _warn(self, text: str) -> None:
+        msg = f"{self.path.name}: {text}"
+        if msg not in self.warnings:
+            self.warnings.append(msg)
+
+    def topic_counts(self) -> dict[str, tuple[str, int | None]]:
+        return {t: (info.msgtype or "?", info.msgcount) for t, info in self._reader.topics.items()}
+
+    def time_range_ns(self) -> tuple[int, int] | None:
+        r = self._reader
+        return (r.start_time, r.end_time) if r.message_count else None
+
+    def messages(self, topics: set[str] | None = None) -> Iterator[tuple[str, str, int, bytes, Any]]:
+        conns = [c for c in self._reader.connections if topics is None or c.topic in topics]
+        if not conns:
+            return
+        n = 0
+        try:
+            for conn, t_ns, raw in self._reader.messages(connections=conns):
+                n += 1
+                yield conn.topic, conn.msgtype, int(t_ns), raw, conn
+        except Exception as e:  # damaged bag: keep what was read, report the damage
+            self._warn(f"damaged after {n} messages ({type(e).__name__}: {e}); read up to the damage")
+
+    def decode(self, data: bytes, handle: Any) -> Any:
+        return self._reader.deserialize(data, handle.msgtype)
+
+    def encoding(self, handle: Any) -> str:
+        return "ros1" if self.is_ros1 else "cdr"
+
+
+class BagScanWriter:
+    """Scans and poses into a ROS 1 .bag (``profile='ros1'``) or a ROS 2 sqlite bag folder ('ros2').
+
+    Like :class:`~sgmos_tools.io.mcap_log.McapScanWriter`; the bag appears at ``path`` only on a clean close.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        profile: str = "ros2",
+        topic: str = "/points",
+        frame_id: str = "lidar",
+        pose_topic: str = "/pose",
+        world_frame: str = "map",
+    ) -> None:
+        self.path = Path(path)
+        self.profile = profile
+        self.topic, self.frame_id, self.pose_topic, self.world_frame = topic, frame_id, pose_topic, world_frame
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._tmpdir = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.", dir=self.path.parent))
+        self._tmp = self._tmpdir / self.path.name
+        self._ts = typestore(profile)
+        if profile == "ros1":
+            from rosbags.rosbag1 import Writer as Writer1
+
+            self._writer: Any = Writer1(self._tmp)
+        else:
+            from rosbags.rosbag2 import StoragePlugin
+            from rosbags.rosbag2 import Writer as Writer2
+
+            self._writer = Writer2(self._tmp, version=9, storage_plugin=StoragePlugin.SQLITE3)
+        self._writer.open()
+        self._conns: dict[str, Any] = {}
+        self._count = 0
+
+    def _conn(self, topic: str, typename: str) -> Any:
+        if topic not in self._conns:
+            self._conns[topic] = self._writer.add_connection(topic, typename, typestore=self._ts)
+        return self._conns[topic]
+
+    def write_message(self, topic: str, typename: str, msg: Any, log_time: float) -> None:
+        data = serialize(msg, typename, self.profile)
+        self._writer.write(self._conn(topic, typename), round(log_time * 1e9), data)
+
+    def write_cloud(self, packed: PackedCloud, stamp: float, *, log_time: float | None = None) -> None:
+        msg = cloud_message(packed, stamp, self.frame_id, self.profile, seq=self._count)
+        self.write_message(self.topic, POINTCLOUD2, msg, stamp if log_time is None else log_time)
+        self._count += 1
+
+    def write(self, scan: Scan, pose: np.ndarray | None = None) -> None:
+        self.write_cloud(pack_cloud(scan_columns(scan.points, scan.point_times, scan.labels)), scan.stamp)
+        if pose is not None:
+            self.write_message(
+                self.pose_topic,
+                POSE_STAMPED,
+                pose_message(pose, scan.stamp, self.world_frame, self.profile),
+                scan.stamp,
+            )
+
+    def close(self) -> None:
+        self._writer.close()
+        if self.path.exists():
+            shutil.rmtree(self.path) if self.path.is_dir() else self.path.unlink()
+        self._tmp.replace(self.path)
+        shutil.rmtree(self._tmpdir, ignore_errors=True)
+
+    def __enter__(self) -> BagScanWriter:
+        return self
+
+    def __exit__(self, et: type[BaseException] | None, ev: BaseException | None, tb: TracebackType | None) -> None:
+        if et is None:
+            self.close()
+        else:
+            with contextlib.suppress(Exception):
+                self._writer.close()
+            shutil.rmtree(self._tmpdir, ignore_errors=True)
