@@ -80,7 +80,8 @@ def read_cloud(path: str | Path) -> tuple[np.ndarray, np.ndarray | None]:
     head = path.read_bytes()[:400]
     if b"\nPOINTS 0\n" in head or b"\nelement vertex 0\n" in head:
         return np.zeros((0, 3)), np.zeros(0)
-    pc = o3d.t.io.read_point_cloud(str(path))
+    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+        pc = o3d.t.io.read_point_cloud(str(path))
     if "positions" not in pc.point:
         raise InputError(path, "not a readable point cloud (no positions)")
     xyz = pc.point.positions.numpy().astype(np.float64)
