@@ -146,9 +146,9 @@ def test_time_fields_normalised_to_seconds_relative_to_stamp(case: str) -> None:
 def test_times_relative_to_a_log_time_stamp() -> None:
     """With --time log the scan stamp differs from header.stamp; offsets are rebased onto it."""
     c = cloud(n=4)
-    d = decode_cloud(as_msg(pack_cloud({**c, "t": _REL.astype(np.float32)})), scan_stamp=STAMP + 0.5)
+    d = decode_cloud(as_msg(pack_cloud({**c, "t": _REL.astype(np.float32)})), scan_stamp_ns=round((STAMP + 0.5) * 1e9))
     np.testing.assert_allclose(d.point_times, _REL.astype(np.float32) - 0.5, atol=1e-6)
-    d = decode_cloud(as_msg(pack_cloud({**c, "timestamp": STAMP + _REL})), scan_stamp=STAMP + 0.5)
+    d = decode_cloud(as_msg(pack_cloud({**c, "timestamp": STAMP + _REL})), scan_stamp_ns=round((STAMP + 0.5) * 1e9))
     np.testing.assert_allclose(d.point_times, _REL - 0.5, atol=1e-6)
 
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..errors import ConfigError, InputError
 from ..sensors import Sensor
-from .pointcloud2 import decode_cloud
+from .pointcloud2 import decode_cloud, ns_to_seconds
 from .ros_msgs import POINTCLOUD2, POSE_TYPES, normalize_type
 from .sensor_guess import SensorEvidence, fit_warnings, sensor_evidence
 from .source import Scan
@@ -214,16 +214,16 @@ class LogSource:
     def scan_stamps(self) -> np.ndarray:
         """The selected scans' times in seconds (one pass over the topic without decoding the clouds)."""
         if self._stamps is None:
-            self._stamps = np.array([k * 1e-9 for _i, k, _d, _h in self._selected()], dtype=np.float64)
+            self._stamps = np.array([ns_to_seconds(k) for _i, k, _d, _h in self._selected()], dtype=np.float64)
         return self._stamps
 
     def __iter__(self) -> Iterator[Scan]:
         labels_expected = self.has_labels
         for i, key, data, handle in self._selected():
             msg = self.backend.decode(data, handle)
-            stamp = key * 1e-9
+            stamp = ns_to_seconds(key)
             try:
-                cloud = decode_cloud(msg, scan_stamp=stamp)
+                cloud = decode_cloud(msg, scan_stamp_ns=key)
             except InputError as e:
                 raise InputError(self.path, f"{self.topic} message {i}: {e.problem}") from None
             for w in cloud.warnings:
@@ -313,8 +313,8 @@ def log_info(path: str | Path) -> dict[str, Any]:
         "path": str(path),
         "topics": [{"topic": t, "type": typ, "messages": n} for t, (typ, n) in sorted(table.items())],
         "messages": sum(n for _, n in table.values()),
-        "start_s": None if trange is None else trange[0] * 1e-9,
-        "end_s": None if trange is None else trange[1] * 1e-9,
+        "start_s": None if trange is None else ns_to_seconds(trange[0]),
+        "end_s": None if trange is None else ns_to_seconds(trange[1]),
         "duration_s": None if trange is None else (trange[1] - trange[0]) * 1e-9,
         "pointcloud_topics": clouds,
         "pose_topics": [t for t, (typ, _) in table.items() if normalize_type(typ) in POSE_TYPES],

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from .atomic import atomic_open
-from .pointcloud2 import PackedCloud, pack_cloud, scan_columns
+from .pointcloud2 import PackedCloud, pack_cloud, scan_columns, seconds_to_ns
 from .ros_msgs import POINTCLOUD2, POSE_STAMPED, cloud_message, pose_message, schema_text, serialize
 from .source import Scan
 
@@ -27,7 +27,9 @@ _ENCODING = {"ros2": ("cdr", "ros2msg"), "ros1": ("ros1", "ros1msg")}
 class McapLogWriter:
     """Writes rosbags messages to an MCAP file of one profile ('ros2' CDR or 'ros1'); atomic on close."""
 
-    def __init__(self, path: str | Path, *, profile: str = "ros2", compression: str = "zstd") -> None:
+    def __init__(
+        self, path: str | Path, *, profile: str = "ros2", compression: str = "zstd", chunk_size: int = 1 << 20
+    ) -> None:
         from mcap.writer import CompressionType, Writer
 
         if profile not in _ENCODING:
@@ -36,7 +38,7 @@ class McapLogWriter:
         self.profile = profile
         self._stack = contextlib.ExitStack()
         self._file = self._stack.enter_context(atomic_open(self.path, "wb"))
-        self._writer = Writer(self._file, compression=CompressionType[compression.upper()])
+        self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType[compression.upper()])
         self._writer.start(profile=profile, library="sgmos-tools")
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
@@ -99,18 +101,19 @@ class McapScanWriter:
         world_frame: str = "map",
         profile: str = "ros2",
         compression: str = "zstd",
+        chunk_size: int = 1 << 20,
     ) -> None:
         self.path = Path(path)
         self.topic, self.frame_id = topic, frame_id
         self.pose_topic, self.world_frame = pose_topic, world_frame
         self.profile = profile
-        self._log = McapLogWriter(path, profile=profile, compression=compression)
+        self._log = McapLogWriter(path, profile=profile, compression=compression, chunk_size=chunk_size)
         self._count = 0
 
     def write_cloud(self, packed: PackedCloud, stamp: float, *, log_time: float | None = None) -> None:
         """Write any PointCloud2 payload (the decoder's tests use odd layouts); log time defaults to ``stamp``."""
         msg = cloud_message(packed, stamp, self.frame_id, self.profile, seq=self._count)
-        self._log.write(self.topic, POINTCLOUD2, msg, round((stamp if log_time is None else log_time) * 1e9))
+        self._log.write(self.topic, POINTCLOUD2, msg, seconds_to_ns(stamp if log_time is None else log_time))
         self._count += 1
 
     def write(self, scan: Scan, pose: np.ndarray | None = None) -> None:
@@ -123,11 +126,11 @@ class McapScanWriter:
 
     def write_pose(self, pose: np.ndarray, stamp: float) -> None:
         msg = pose_message(pose, stamp, self.world_frame, self.profile)
-        self._log.write(self.pose_topic, POSE_STAMPED, msg, round(stamp * 1e9))
+        self._log.write(self.pose_topic, POSE_STAMPED, msg, seconds_to_ns(stamp))
 
     def write_message(self, topic: str, typename: str, msg: Any, log_time: float) -> None:
         """Any other rosbags message (e.g. /tf, odometry) on its own topic."""
-        self._log.write(topic, typename, msg, round(log_time * 1e9))
+        self._log.write(topic, typename, msg, seconds_to_ns(log_time))
 
     def close(self) -> None:
         self._log.close()

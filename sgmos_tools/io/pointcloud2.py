@@ -19,6 +19,7 @@ Conventions of :func:`decode_cloud` (what drivers send, normalised):
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -78,15 +79,31 @@ def _get(msg: Any, name: str) -> Any:
     return msg[name] if isinstance(msg, Mapping) else getattr(msg, name)
 
 
-def stamp_seconds(stamp: Any) -> float:
-    """A ROS time (ROS 2 sec/nanosec, ROS 1 secs/nsecs) in seconds."""
+def stamp_ns(stamp: Any) -> int:
+    """A ROS time (ROS 2 sec/nanosec, ROS 1 secs/nsecs) in integer nanoseconds."""
     if isinstance(stamp, Mapping):
         sec, nsec = stamp.get("sec", stamp.get("secs", 0)), stamp.get("nanosec", stamp.get("nsecs", 0))
     elif hasattr(stamp, "nanosec"):
         sec, nsec = stamp.sec, stamp.nanosec
     else:
         sec, nsec = stamp.secs, stamp.nsecs
-    return int(sec) + int(nsec) * 1e-9
+    return int(sec) * 1_000_000_000 + int(nsec)
+
+
+def ns_to_seconds(ns: int) -> float:
+    """Integer nanoseconds -> float seconds, as exactly as a float64 holds a UNIX time (about 0.2 us)."""
+    return ns // 1_000_000_000 + (ns % 1_000_000_000) * 1e-9
+
+
+def seconds_to_ns(t: float) -> int:
+    """Float seconds -> integer nanoseconds (whole seconds and fraction apart, so no precision is lost)."""
+    sec = math.floor(t)
+    return sec * 1_000_000_000 + round((t - sec) * 1e9)
+
+
+def stamp_seconds(stamp: Any) -> float:
+    """A ROS time in seconds."""
+    return ns_to_seconds(stamp_ns(stamp))
 
 
 def field_table(msg: Any) -> list[PointField]:
@@ -147,18 +164,18 @@ def _first(names: tuple[str, ...], available: tuple[str, ...]) -> str | None:
     return next((n for n in names if n in available), None)
 
 
-def point_times_seconds(raw: np.ndarray, header_stamp: float, scan_stamp: float) -> np.ndarray:
-    """Per-point times (see the module docstring) -> float64 seconds relative to ``scan_stamp``."""
+def point_times_seconds(raw: np.ndarray, header_ns: int, scan_ns: int) -> np.ndarray:
+    """Per-point times (see the module docstring) -> float64 seconds relative to the scan stamp ``scan_ns``."""
     t = raw.astype(np.float64)
     if raw.dtype.kind in "iu":
         t *= 1e-9
     if t.size and np.nanmax(np.abs(t)) > ABSOLUTE_TIME_S:
-        return t - scan_stamp
-    return t + (header_stamp - scan_stamp) if header_stamp != scan_stamp else t
+        return t - ns_to_seconds(scan_ns)
+    return t + (header_ns - scan_ns) * 1e-9 if header_ns != scan_ns else t
 
 
-def decode_cloud(msg: Any, *, scan_stamp: float | None = None) -> DecodedCloud:
-    """Decode a PointCloud2 message (see the module docstring); ``scan_stamp`` defaults to header.stamp."""
+def decode_cloud(msg: Any, *, scan_stamp_ns: int | None = None) -> DecodedCloud:
+    """Decode a PointCloud2 message (see the module docstring); the scan stamp defaults to header.stamp."""
     try:
         arr = cloud_array(msg)
     except ValueError as e:
@@ -180,13 +197,13 @@ def decode_cloud(msg: Any, *, scan_stamp: float | None = None) -> DecodedCloud:
     all_kept = dropped == 0
     points = np.concatenate([xyz, intensity[:, None]], axis=1)
     points = points if all_kept else points[keep]
-    header_stamp = stamp_seconds(_get(_get(msg, "header"), "stamp"))
-    stamp = header_stamp if scan_stamp is None else scan_stamp
+    header_ns = stamp_ns(_get(_get(msg, "header"), "stamp"))
+    scan_ns = header_ns if scan_stamp_ns is None else int(scan_stamp_ns)
     tname = _first(TIME_NAMES, names)
     times = None
     if tname is not None:
         raw = _column(arr, tname)
-        times = point_times_seconds(raw if all_kept else raw[keep], header_stamp, stamp)
+        times = point_times_seconds(raw if all_kept else raw[keep], header_ns, scan_ns)
     labels = None
     if "label" in names:
         lab = _column(arr, "label")

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from .pointcloud2 import PackedCloud, stamp_seconds
+from .pointcloud2 import PackedCloud, seconds_to_ns, stamp_seconds
 
 POINTCLOUD2 = "sensor_msgs/msg/PointCloud2"
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
@@ -50,7 +50,7 @@ def serialize(msg: Any, typename: str, profile: str) -> bytes:
 
 
 def _time(ts: Any, stamp: float) -> Any:
-    ns = round(stamp * 1e9)
+    ns = seconds_to_ns(stamp)
     return ts.types["builtin_interfaces/msg/Time"](sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 

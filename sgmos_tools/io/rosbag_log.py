@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
-from .pointcloud2 import PackedCloud, pack_cloud, scan_columns
+from .pointcloud2 import PackedCloud, pack_cloud, scan_columns, seconds_to_ns
 from .ros_msgs import POINTCLOUD2, POSE_STAMPED, cloud_message, pose_message, serialize, typestore
 from .source import Scan
 
@@ -124,7 +124,7 @@ class BagScanWriter:
 
     def write_message(self, topic: str, typename: str, msg: Any, log_time: float) -> None:
         data = serialize(msg, typename, self.profile)
-        self._writer.write(self._conn(topic, typename), round(log_time * 1e9), data)
+        self._writer.write(self._conn(topic, typename), seconds_to_ns(log_time), data)
 
     def write_cloud(self, packed: PackedCloud, stamp: float, *, log_time: float | None = None) -> None:
         msg = cloud_message(packed, stamp, self.frame_id, self.profile, seq=self._count)
