@@ -8,7 +8,8 @@ from torch import nn
 
 
 def class_weights(counts: np.ndarray, *, ignore: int = 0, eps: float = 0.001) -> torch.Tensor:
-    """1 / (frequency + eps) per class from pixel (or point) counts; the ignored class gets weight 0."""
+    """1 / (frequency + eps) per class, frequencies over all pixels (unlabeled included, as the reference configs
+    count them); the ignored class then gets weight 0."""
     counts = np.asarray(counts, dtype=np.float64)
     freq = counts / max(counts.sum(), 1.0)
     w = 1.0 / (freq + eps)
