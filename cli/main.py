@@ -6,7 +6,7 @@ from typing import Annotated
 
 import typer
 
-from . import build_map, evaluate, evaluate_map, info, preprocess, run, segment, train
+from . import build_map, evaluate, evaluate_map, import_weights, info, preprocess, run, segment, train
 
 app = typer.Typer(
     name="sgmos-tools",
@@ -32,6 +32,7 @@ app.command("evaluate-map", rich_help_panel=MAP)(evaluate_map.evaluate_map)
 app.command("segment", rich_help_panel=MODEL)(segment.segment)
 app.command("train", rich_help_panel=MODEL)(train.train)
 app.command("evaluate", rich_help_panel=MODEL)(evaluate.evaluate)
+app.command("import-weights", rich_help_panel=MODEL)(import_weights.import_weights)
 app.command("run", rich_help_panel=DATA)(run.run)
 
 

@@ -39,10 +39,7 @@ def checkpoint_dict(model: SGMOS, *, provenance: dict[str, Any]) -> dict[str, An
         "version": CHECKPOINT_VERSION,
         "config": model.config(),
         "sensor": model.sensor.to_dict(),
-        "normalisation": {
-            "means": [float(v) for v in model.means.flatten().tolist()],
-            "stds": [float(v) for v in model.stds.flatten().tolist()],
-        },
+        "normalisation": {"means": list(model.sensor.means), "stds": list(model.sensor.stds)},
         "classes": {"mos": list(MOS_NAMES), "semantic": list(SEMANTIC_NAMES)},
         "semantic": {k: v.detach().cpu().clone() for k, v in cpu["semantic"].items()},
         "mos": {k: v.detach().cpu().clone() for k, v in cpu["mos"].items()},
