@@ -55,3 +55,53 @@ def synthetic_scans(n: int = 4, *, beams: int = 16, columns: int = 90, labels: b
         lab = np.where(pts[:, 0] > 5, 252, 40).astype(np.uint32) if labels else None
         out.append(Scan(f"{i:06d}", pts, T0 + 0.1 * i, lab, sweep.astype(np.float32).astype(np.float64)))
     return out
+
+
+def trajectory(t: np.ndarray, t0: float = T0) -> np.ndarray:
+    """(len(t), 4, 4) poses of constant velocity and yaw rate (linear / slerp interpolation is exact on it)."""
+    dt = np.asarray(t, dtype=np.float64) - t0
+    out = np.repeat(np.eye(4)[None], dt.size, axis=0)
+    yaw = 0.3 * dt
+    out[:, 0, 0], out[:, 0, 1], out[:, 1, 0], out[:, 1, 1] = np.cos(yaw), -np.sin(yaw), np.sin(yaw), np.cos(yaw)
+    out[:, :3, 3] = np.stack([5.0 * dt + 100.0, 1.0 * dt - 50.0, 0.1 * dt + 2.0], axis=1)
+    return out
+
+
+def transform_stamped(profile: str, stamp: float, parent: str, child: str, T: np.ndarray) -> object:
+    """A rosbags geometry_msgs/TransformStamped of parent <- child."""
+    from sgmos_tools.io.ros_msgs import header, matrix_to_quaternion, typestore
+
+    ts = typestore(profile)
+    q = matrix_to_quaternion(T[:3, :3])
+    return ts.types["geometry_msgs/msg/TransformStamped"](
+        header=header(ts, stamp, parent),
+        child_frame_id=child,
+        transform=ts.types["geometry_msgs/msg/Transform"](
+            translation=ts.types["geometry_msgs/msg/Vector3"](x=T[0, 3], y=T[1, 3], z=T[2, 3]),
+            rotation=ts.types["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3]),
+        ),
+    )
+
+
+def tf_message(profile: str, transforms: list[object]) -> object:
+    from sgmos_tools.io.ros_msgs import typestore
+
+    return typestore(profile).types["tf2_msgs/msg/TFMessage"](transforms=transforms)
+
+
+def odometry_message(profile: str, stamp: float, parent: str, child: str, T: np.ndarray) -> object:
+    from sgmos_tools.io.ros_msgs import header, pose_message, typestore
+
+    ts = typestore(profile)
+    cov = np.zeros(36, dtype=np.float64)
+    pose = pose_message(T, stamp, parent, profile).pose
+    twist = ts.types["geometry_msgs/msg/Twist"](
+        linear=ts.types["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
+        angular=ts.types["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
+    )
+    return ts.types["nav_msgs/msg/Odometry"](
+        header=header(ts, stamp, parent),
+        child_frame_id=child,
+        pose=ts.types["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=cov),
+        twist=ts.types["geometry_msgs/msg/TwistWithCovariance"](twist=twist, covariance=cov),
+    )
