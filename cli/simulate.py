@@ -1,0 +1,61 @@
+"""`sgmos-tools simulate`: a ray-cast LiDAR sequence with moving objects and exact ground truth."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from .common import ForceOpt, QuietOpt, SensorOpt, guarded, stderr_console
+
+
+@guarded
+def simulate(
+    out: Annotated[Path, typer.Argument(help="Output folder: OUT/sequences/00 (KITTI) and/or OUT/sim.mcap.")],
+    frames: Annotated[int, typer.Option(help="Number of scans.")] = 100,
+    sensor: SensorOpt = "hdl64",
+    seed: Annotated[int, typer.Option(help="World seed: the same seed gives the same bytes.")] = 0,
+    format: Annotated[str, typer.Option("--format", help="kitti, mcap or both.")] = "kitti",
+    rate: Annotated[float, typer.Option(help="Scans per second.")] = 10.0,
+    noise: Annotated[bool, typer.Option("--noise/--no-noise", help="Range noise, dropouts, intensity noise.")] = True,
+    sweep_motion: Annotated[
+        bool,
+        typer.Option("--sweep-motion", help="Cast each column from the pose at its firing time (per-point times)."),
+    ] = False,
+    force: ForceOpt = False,
+    quiet: QuietOpt = False,
+) -> None:
+    """Simulate a drive through a procedural town with moving cars, cyclists and pedestrians.
+
+    Every point gets its SemanticKITTI label (moving classes 252-254 while an object moves, instance ids in the
+    upper 16 bits); poses are exact.
+
+    [bold]Examples[/]
+
+      sgmos-tools simulate out/sim --frames 100 --sensor hdl64 --seed 0
+      sgmos-tools simulate out/sim --format both --sweep-motion
+    """
+    from sgmos_tools.pipelines.progress import RichProgress
+    from sgmos_tools.pipelines.simulate import simulate as run
+
+    console = stderr_console()
+    r = run(
+        out,
+        frames=frames,
+        sensor=sensor,
+        seed=seed,
+        fmt=format,
+        rate=rate,
+        noise=noise,
+        sweep_motion=sweep_motion,
+        force=force,
+        progress=RichProgress(console, disable=quiet),
+    )
+    written = ", ".join(str(p) for p in (r.sequence, r.mcap) if p is not None)
+    console.print(
+        f"simulated {r.frames} scans ({r.points:,} points, {r.skipped} resumed) in {r.seconds:.1f} s "
+        f"({r.frames_per_second:.1f} scans/s) -> {written}",
+        highlight=False,
+        soft_wrap=True,
+    )

@@ -1,0 +1,244 @@
+"""The simulated spinning LiDAR: Open3D ray casting of the scene at the sensor's beam pattern, with noise.
+
+Beams are spread evenly over the sensor's vertical field of view and columns over 360 degrees, one ray through
+the centre of every range-image pixel of the project's spherical projection, so `project()` fills the image
+densely. Points come in firing order (column by column, each column top beam first) in the sensor frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..geometry import invert
+from ..sensors import Sensor, get_sensor
+from .materials import MOVING_TWIN
+from .meshes import Mesh, concat
+from .scene import Scene
+from .trajectories import MOVING_MIN_DISPLACEMENT, MOVING_WINDOW, poses_from
+
+
+@dataclass(frozen=True)
+class Noise:
+    """Range noise (Gaussian, metres, clipped at 3 sigma), random dropouts, intensity noise.
+
+    Dropouts are more likely for dark or grazing returns (intensity below ``dark``) and far returns.
+    """
+
+    range_std: float = 0.012
+    dropout: float = 0.004
+    dark_dropout: float = 0.35
+    dark: float = 0.02
+    far_dropout: float = 0.08
+    intensity_std: float = 0.01
+
+    @classmethod
+    def off(cls) -> Noise:
+        return cls(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@dataclass
+class Frame:
+    """One simulated scan with everything known about it.
+
+    points (N, 4) float32 x, y, z, intensity in the sensor frame; labels (N,) uint32 SemanticKITTI raw labels
+    (instance << 16 | semantic); pose (4, 4) map <- LiDAR, the map frame being the LiDAR frame of scan 0;
+    world_pose the same in the scene's frame; stamp in seconds; point_times (N,) seconds relative to the stamp
+    (only with sweep motion); ray (N,) index of each point's ray (column * H + row); hit_range (N,) the exact
+    distance to the surface hit (before range noise).
+    """
+
+    points: np.ndarray
+    labels: np.ndarray
+    pose: np.ndarray
+    world_pose: np.ndarray
+    stamp: float
+    point_times: np.ndarray | None
+    ray: np.ndarray
+    hit_range: np.ndarray
+
+
+def beam_directions(sensor: Sensor) -> np.ndarray:
+    """(W * H, 3) unit ray directions in firing order (column-major), through the pixel centres."""
+    H, W = sensor.H, sensor.W
+    pitch = np.radians(sensor.fov_up - (np.arange(H) + 0.5) * sensor.fov / H)
+    yaw = np.pi * (1.0 - 2.0 * (np.arange(W) + 0.5) / W)
+    cp, sp = np.cos(pitch)[None, :], np.sin(pitch)[None, :]
+    d = np.stack([np.cos(yaw)[:, None] * cp, np.sin(yaw)[:, None] * cp, np.broadcast_to(sp, (W, H))], axis=-1)
+    return d.reshape(W * H, 3)
+
+
+def _raycasting_scene(mesh: Mesh):  # -> o3d.t.geometry.RaycastingScene
+    import open3d as o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    if mesh.n_triangles:
+        scene.add_triangles(
+            o3d.core.Tensor(np.ascontiguousarray(mesh.vertices, dtype=np.float32)),
+            o3d.core.Tensor(np.ascontiguousarray(mesh.triangles, dtype=np.uint32)),
+        )
+    return scene
+
+
+class Simulator:
+    """Renders scans of a :class:`Scene` as seen by ``sensor`` at ``rate`` Hz.
+
+    ``sweep_motion``: cast every column from the pose at its own firing time (and actors per 1/32 of the sweep),
+    giving per-point times for deskewing tests; off by default (every ray from the pose at the scan stamp).
+    """
+
+    def __init__(
+        self,
+        scene: Scene,
+        sensor: str | Sensor = "hdl64",
+        *,
+        rate: float = 10.0,
+        noise: Noise | None = None,
+        sweep_motion: bool = False,
+        slices: int = 32,
+    ) -> None:
+        self.scene = scene
+        self.sensor = get_sensor(sensor)
+        self.rate = float(rate)
+        self.noise = Noise() if noise is None else noise
+        self.sweep_motion = sweep_motion
+        self.slices = slices if sensor_columns_divisible(self.sensor.W, slices) else 1
+        self.directions = beam_directions(self.sensor)
+        self._static = _raycasting_scene(scene.static)
+        self._static_labels = (scene.static.instance.astype(np.uint32) << 16) | scene.static.semantic
+        self._origin_inv = invert(scene.ego_pose(0.0))
+        # culling radius: actors farther than this from the sensor cannot be hit
+        self._reach = self.sensor.max_range + max((a.radius for a in scene.actors), default=0.0) + 1.0
+
+    def stamp(self, i: int) -> float:
+        return i / self.rate
+
+    def pose(self, i: int) -> np.ndarray:
+        """Map <- LiDAR pose of scan i (the map frame is the LiDAR frame at t = 0: scan 0 has the identity)."""
+        return self._map_pose(self.stamp(i), self.scene.ego_pose(self.stamp(i)))
+
+    def _map_pose(self, stamp: float, world: np.ndarray) -> np.ndarray:
+        return np.eye(4) if stamp == 0.0 else self._origin_inv @ world
+
+    def render(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(points (N, 4) float32, labels (N,) uint32, pose (4, 4) float64) of scan i."""
+        f = self.render_frame(i)
+        return f.points, f.labels, f.pose
+
+    def _dynamic(self, t: float, centre: np.ndarray) -> tuple[Mesh, np.ndarray]:
+        """Actors near ``centre`` posed at time t, and the raw label of each of their triangles."""
+        parts, labels = [], []
+        h = MOVING_WINDOW / 2.0
+        times = np.asarray([t - h, t, t + h])
+        for a in self.scene.actors:
+            xy, heading = a.trajectory.xy_heading(times)
+            if np.hypot(xy[1, 0] - centre[0], xy[1, 1] - centre[1]) > self._reach:
+                continue
+            T = poses_from(xy[1:2], heading[1:2], a.trajectory.z)[0]
+            parts.append(a.shape.transformed(T))
+            moving = np.hypot(*(xy[2] - xy[0])) > MOVING_MIN_DISPLACEMENT
+            semantic = MOVING_TWIN[a.semantic] if moving else a.semantic
+            labels.append(np.full(a.shape.n_triangles, (a.instance << 16) | semantic, dtype=np.uint32))
+        mesh = concat(parts)
+        return mesh, (np.concatenate(labels) if labels else np.zeros(0, dtype=np.uint32))
+
+    def _cast(self, origins: np.ndarray, dirs: np.ndarray, t_actor: float, centre: np.ndarray):
+        import open3d as o3d
+
+        rays = np.empty((dirs.shape[0], 6), dtype=np.float32)
+        rays[:, :3] = origins
+        rays[:, 3:] = dirs
+        rays_t = o3d.core.Tensor(rays)
+        hit = self._static.cast_rays(rays_t)
+        t_hit = hit["t_hit"].numpy()
+        prim = hit["primitive_ids"].numpy()
+        normal = hit["primitive_normals"].numpy()
+        prim = np.where(np.isfinite(t_hit), prim, 0)
+        labels = self._static_labels[prim]
+        albedo = self.scene.static.albedo[prim]
+        mesh, dyn_labels = self._dynamic(t_actor, centre)
+        if mesh.n_triangles:
+            dhit = _raycasting_scene(mesh).cast_rays(rays_t)
+            dt_hit = dhit["t_hit"].numpy()
+            closer = dt_hit < t_hit
+            dprim = dhit["primitive_ids"].numpy()[closer]
+            t_hit = np.where(closer, dt_hit, t_hit)
+            normal[closer] = dhit["primitive_normals"].numpy()[closer]
+            labels[closer] = dyn_labels[dprim]
+            albedo[closer] = mesh.albedo[dprim]
+        return t_hit, labels, albedo, normal
+
+    def render_frame(self, i: int) -> Frame:
+        """Scan i with its ground truth (see :class:`Frame`)."""
+        stamp = self.stamp(i)
+        H, W = self.sensor.H, self.sensor.W
+        local = self.directions
+        n_rays = local.shape[0]
+        if not self.sweep_motion:
+            T = self.scene.ego_pose(stamp)
+            dirs = _rotate(local, T[:3, :3])
+            t_hit, labels, albedo, normal = self._cast(T[:3, 3], dirs, stamp, T[:3, 3])
+            ray_time = None
+        else:
+            period = 1.0 / self.rate
+            col_time = ((np.arange(W) + 0.5) / W - 0.5) * period
+            Ts = self.scene.ego_pose(stamp + col_time)  # (W, 4, 4)
+            dirs = np.einsum("chk,cjk->chj", local.reshape(W, H, 3), Ts[:, :3, :3]).reshape(n_rays, 3)
+            origins = np.repeat(Ts[:, :3, 3], H, axis=0)
+            t_hit = np.empty(n_rays, dtype=np.float32)
+            labels = np.empty(n_rays, dtype=np.uint32)
+            albedo = np.empty(n_rays, dtype=np.float32)
+            normal = np.empty((n_rays, 3), dtype=np.float32)
+            per = W // self.slices
+            for k in range(self.slices):
+                cols = slice(k * per, (k + 1) * per)
+                rs = slice(k * per * H, (k + 1) * per * H)
+                t_mid = stamp + float(col_time[cols].mean())
+                t_hit[rs], labels[rs], albedo[rs], normal[rs] = self._cast(
+                    origins[rs], dirs[rs], t_mid, Ts[k * per, :3, 3]
+                )
+            ray_time = np.repeat(col_time, H)
+        return self._finish(i, stamp, t_hit, labels, albedo, normal, dirs, ray_time)
+
+    def _finish(self, i, stamp, t_hit, labels, albedo, normal, dirs, ray_time) -> Frame:
+        nz = self.noise
+        rng = np.random.default_rng([self.scene.seed, int(i), 7])
+        n_rays = t_hit.shape[0]
+        hit = np.isfinite(t_hit) & (t_hit <= self.sensor.max_range)
+        ray = np.nonzero(hit)[0]
+        # the same random draws whatever the noise settings, so a noise-free render is the noisy one minus noise
+        g_range = rng.standard_normal(n_rays, dtype=np.float32)[ray]
+        g_int = rng.standard_normal(n_rays, dtype=np.float32)[ray]
+        u_drop = rng.random(n_rays, dtype=np.float32)[ray]
+        th = t_hit[ray]
+        cos = np.abs(np.einsum("ij,ij->i", normal[ray], dirs[ray].astype(np.float32)))
+        intensity = np.clip(albedo[ray] * cos + np.float32(nz.intensity_std) * g_int, 0.0, 1.0)
+        r = th.astype(np.float64) + np.clip(g_range, -3.0, 3.0).astype(np.float64) * nz.range_std
+        frac = th / np.float32(self.sensor.max_range)
+        p_drop = nz.dropout + nz.dark_dropout * (intensity < nz.dark) + nz.far_dropout * frac * frac
+        keep = (r > max(self.sensor.min_range, 0.5)) & (u_drop >= p_drop)
+        ray, r, intensity, th = ray[keep], r[keep], intensity[keep], th[keep]
+        points = np.empty((ray.size, 4), dtype=np.float32)
+        points[:, :3] = self.directions[ray] * r[:, None]
+        points[:, 3] = intensity
+        world = self.scene.ego_pose(stamp)
+        return Frame(
+            points=points,
+            labels=labels[ray],
+            pose=self._map_pose(stamp, world),
+            world_pose=world,
+            stamp=stamp,
+            point_times=None if ray_time is None else ray_time[ray],
+            ray=ray.astype(np.int64),
+            hit_range=th.astype(np.float64),
+        )
+
+
+def _rotate(v: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """v @ R.T without BLAS (whose threads only add overhead for a 3x3 matrix)."""
+    return v[:, 0:1] * R[:, 0] + v[:, 1:2] * R[:, 1] + v[:, 2:3] * R[:, 2]
+
+
+def sensor_columns_divisible(W: int, slices: int) -> bool:
+    return slices > 0 and W % slices == 0

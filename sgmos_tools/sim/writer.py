@@ -1,0 +1,190 @@
+"""Writing simulated sequences: the SemanticKITTI layout (and an MCAP log), resumable and byte-deterministic.
+
+``OUT/sequences/00/`` gets ``velodyne/NNNNNN.bin``, ``labels/NNNNNN.label``, ``poses.txt`` (left-camera frame,
+KITTI convention: ``Tr @ T_lidar @ inv(Tr)``), ``calib.txt`` (P0..P3 of KITTI sequence 00 and a ``Tr`` whose
+entries are exact binary fractions, so converting back with ``camera_to_lidar`` is exact to rounding),
+``times.txt`` and ``sim.json`` (the parameters and a description of the scene).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+from collections.abc import Callable
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..io.atomic import atomic_write_text
+from ..io.kitti import lidar_to_camera, write_bin, write_calib, write_label, write_poses, write_times
+from ..io.source import Scan
+from .lidar import Noise, Simulator
+from .scene import build_scene
+
+SIM_FORMAT_VERSION = 1
+# velodyne -> left camera: the axis permutation of the KITTI rig and a translation in exact binary fractions
+TR = np.array(
+    [
+        [0.0, -1.0, 0.0, -0.00390625],
+        [0.0, 0.0, -1.0, -0.078125],
+        [1.0, 0.0, 0.0, -0.2734375],
+        [0.0, 0.0, 0.0, 1.0],
+    ]
+)
+_P = np.array([[718.856, 0.0, 607.1928, 0.0], [0.0, 718.856, 185.2157, 0.0], [0.0, 0.0, 1.0, 0.0]])
+
+
+def calib() -> dict[str, np.ndarray]:
+    """calib.txt entries: KITTI-like projection matrices P0..P3 and the simulator's Tr."""
+    out: dict[str, np.ndarray] = {}
+    for k, tx in enumerate((0.0, -386.1448, 0.0, 0.0)):
+        p = _P.copy()
+        p[0, 3] = tx
+        out[f"P{k}"] = p
+    out["Tr"] = TR
+    return out
+
+
+def sim_params(sim: Simulator, frames: int) -> dict[str, Any]:
+    """What decides the bytes of a simulated sequence (recorded in sim.json, checked on resume)."""
+    return {
+        "format": "sgmos-sim",
+        "version": SIM_FORMAT_VERSION,
+        "seed": sim.scene.seed,
+        "frames": int(frames),
+        "rate_hz": sim.rate,
+        "sensor": sim.sensor.to_dict(),
+        "noise": asdict(sim.noise),
+        "sweep_motion": sim.sweep_motion,
+    }
+
+
+def check_params(path: Path, params: dict[str, Any], force: bool) -> bool:
+    """True when ``path`` holds the same parameters (resume); error when different unless ``force``."""
+    if not path.is_file():
+        return False
+    try:
+        old = json.loads(path.read_text()).get("params")
+    except (json.JSONDecodeError, UnicodeDecodeError, AttributeError):
+        old = None
+    if old == params:
+        return True
+    if not force:
+        raise ConfigError(f"{path.parent} holds a simulation with other parameters; use --force to overwrite it")
+    return False
+
+
+class KittiSequenceWriter:
+    """Writes one scan at a time into ``OUT/sequences/00``; ``finish`` adds poses, calib, times, sim.json."""
+
+    def __init__(self, out: str | Path, sim: Simulator, frames: int, *, force: bool = False) -> None:
+        self.dir = Path(out) / "sequences" / "00"
+        self.params = sim_params(sim, frames)
+        self.resume = check_params(self.dir / "sim.json", self.params, force)
+        (self.dir / "velodyne").mkdir(parents=True, exist_ok=True)
+        (self.dir / "labels").mkdir(parents=True, exist_ok=True)
+        if not self.resume:
+            for sub, ext in (("velodyne", ".bin"), ("labels", ".label")):
+                for f in (self.dir / sub).glob(f"*{ext}"):
+                    f.unlink()
+            (self.dir / "sim.json").unlink(missing_ok=True)
+
+    def _files(self, i: int) -> tuple[Path, Path]:
+        return self.dir / "velodyne" / f"{i:06d}.bin", self.dir / "labels" / f"{i:06d}.label"
+
+    def is_done(self, i: int) -> bool:
+        return self.resume and all(f.is_file() for f in self._files(i))
+
+    def write(self, i: int, points: np.ndarray, labels: np.ndarray) -> None:
+        vel, lab = self._files(i)
+        write_label(lab, labels)
+        write_bin(vel, points)  # the scan last: a scan file means both are complete
+
+    def finish(self, poses: np.ndarray, stamps: np.ndarray, scene: dict[str, Any]) -> Path:
+        write_poses(self.dir / "poses.txt", lidar_to_camera(poses, TR))
+        write_calib(self.dir / "calib.txt", calib())
+        write_times(self.dir / "times.txt", stamps)
+        doc = {"params": self.params, "scene": scene}
+        atomic_write_text(self.dir / "sim.json", json.dumps(doc, indent=1, sort_keys=True) + "\n")
+        return self.dir
+
+
+def write_sequence(
+    out: str | Path,
+    *,
+    frames: int,
+    sensor: str = "hdl64",
+    seed: int = 0,
+    fmt: str = "kitti",
+    rate: float = 10.0,
+    noise: bool | Noise = True,
+    sweep_motion: bool = False,
+    force: bool = False,
+    on_frame: Callable[[int], None] | None = None,
+) -> dict[str, Any]:
+    """Simulate ``frames`` scans and write them as ``fmt`` ('kitti', 'mcap' or 'both'); returns a summary.
+
+    A rerun with the same parameters resumes (KITTI scans already written are skipped; the MCAP log is atomic and
+    rewritten whole).
+    """
+    if fmt not in {"kitti", "mcap", "both"}:
+        raise ConfigError(f"--format must be kitti, mcap or both, got {fmt!r}")
+    if frames < 1:
+        raise ConfigError("--frames must be at least 1")
+    if rate <= 0:
+        raise ConfigError("the scan rate must be positive")
+    out = Path(out)
+    scene = build_scene(seed, duration=frames / rate)
+    noise_model = noise if isinstance(noise, Noise) else (Noise() if noise else Noise.off())
+    sim = Simulator(scene, sensor, rate=rate, noise=noise_model, sweep_motion=sweep_motion)
+    kitti = KittiSequenceWriter(out, sim, frames, force=force) if fmt in {"kitti", "both"} else None
+    mcap_path = out / "sim.mcap" if fmt in {"mcap", "both"} else None
+    total_points, skipped = 0, 0
+    with contextlib.ExitStack() as stack:
+        mcap = stack.enter_context(_mcap_writer(mcap_path)) if mcap_path is not None else None
+        for i in range(frames):
+            if kitti is not None and mcap is None and kitti.is_done(i):
+                skipped += 1
+            else:
+                f = sim.render_frame(i)
+                total_points += f.points.shape[0]
+                if kitti is not None:
+                    kitti.write(i, f.points, f.labels)
+                if mcap is not None:
+                    scan = Scan(f"{i:06d}", f.points, f.stamp, labels=f.labels, point_times=f.point_times)
+                    mcap.write(scan, pose=f.pose)
+            if on_frame is not None:
+                on_frame(i)
+    poses = np.stack([sim.pose(i) for i in range(frames)])
+    stamps = np.asarray([sim.stamp(i) for i in range(frames)])
+    summary = {
+        "frames": frames,
+        "points": total_points,
+        "skipped": skipped,
+        "scene": scene.describe(),
+        "sequence": None,
+        "mcap": str(mcap_path) if mcap_path is not None else None,
+    }
+    if kitti is not None:
+        summary["sequence"] = str(kitti.finish(poses, stamps, scene.describe()))
+    return summary
+
+
+def _mcap_writer(path: Path) -> Any:
+    """The LOGS helper's McapScanWriter for a simulated log (points with labels and times, poses on /pose)."""
+    from ..io.mcap_log import McapScanWriter
+
+    return McapScanWriter(path, topic="/points", frame_id="lidar", pose_topic="/pose", world_frame="map")
+
+
+def make_sequence(out: str | Path, frames: int = 20, sensor: str = "hdl64-512", seed: int = 0, **kwargs: Any) -> Path:
+    """A small simulated SemanticKITTI sequence for tests and examples; returns ``OUT/sequences/00``.
+
+    20 scans at hdl64-512 take a few seconds. Keyword arguments go to :func:`write_sequence` (fmt, noise, rate,
+    sweep_motion, force).
+    """
+    summary = write_sequence(out, frames=frames, sensor=sensor, seed=seed, **kwargs)
+    return Path(summary["sequence"]) if summary["sequence"] else Path(out)
