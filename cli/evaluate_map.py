@@ -69,10 +69,11 @@ def evaluate_map(
             "DA (dynamic removed)",
             f"{pct(res['DA'])}  ({res['dynamic_points'] - res['dynamic_kept']:,} / {res['dynamic_points']:,})",
         ),
+        ("DA_nn (map points credited to their nearest GT point)", pct(res["DA_nn"])),
         ("AA", pct(res["AA"])),
         ("HA", pct(res["HA"])),
         ("ghost GT points left", f"{res['ghost_points']:,}"),
-        ("map points near a ghost", f"{res['ghost_map_points']:,}"),
+        ("map points whose nearest GT point is moving", f"{res['ghost_map_points']:,}"),
         ("map", f"{res['map_points']:,} points, {res['map_bytes'] / 1e6:.2f} MB"),
         ("scans", f"{res['frames'][0]}:{res['frames'][1]}, radius {res['radius_m']} m"),
     ]

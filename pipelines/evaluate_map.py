@@ -70,15 +70,15 @@ def evaluate_map(
     scorer = MapScorer(map_xyz, radius)
     with progress.task("evaluate-map", total=len(sel)) as bar:
         for i in sel:
-            pts = store.points(i)
-            labels = store.labels(i)
-            assert labels is not None
-            xyz = pts[:, :3].astype(np.float64)
-            r = np.linalg.norm(xyz, axis=1)
-            valid = np.isfinite(pts).all(axis=1) & (r > lo) & (r <= hi) & (r > 0)
-            scorer.add(transform_points(store.pose(i), xyz[valid]), is_moving_raw(labels[valid]))
+            scorer.add(*_gt_scan(store, i, lo, hi))
             bar.advance()
 
+    if scorer.needs_second_pass:  # static distances of the few map points near a dynamic point
+        with progress.task("evaluate-map (ghosts)", total=len(sel)) as bar:
+            for i in sel:
+                world, dynamic = _gt_scan(store, i, lo, hi)
+                scorer.add_static(world[~dynamic])
+                bar.advance()
     scores = scorer.result()
     extent = (map_xyz.max(axis=0) - map_xyz.min(axis=0)).round(3).tolist() if map_xyz.shape[0] else [0, 0, 0]
     return {
@@ -97,3 +97,14 @@ def evaluate_map(
         "labels": meta.get("labels"),
         "seconds": round(time.perf_counter() - t0, 3),
     }
+
+
+def _gt_scan(store: SequenceStore, i: int, lo: float, hi: float) -> tuple[np.ndarray, np.ndarray]:
+    """Ground-truth points of scan i in the world frame (inside the range window) and their dynamic flags."""
+    pts = store.points(i)
+    labels = store.labels(i)
+    assert labels is not None
+    xyz = pts[:, :3].astype(np.float64)
+    r = np.linalg.norm(xyz, axis=1)
+    valid = np.isfinite(pts).all(axis=1) & (r > lo) & (r <= hi) & (r > 0)
+    return transform_points(store.pose(i), xyz[valid]), is_moving_raw(labels[valid])

@@ -102,3 +102,29 @@ def write_noisy_predictions(
         pred[flip_s] = MOS_MOVING
         write_prediction(out, name, pred)
     return out
+
+
+def make_sim_store(root: Path, frames: int = 20, *, sensor: str = "hdl64-512", seed: int = 0) -> SequenceStore:
+    """A store of ``frames`` scans rendered by the SIM helper's simulator (ray-cast town, exact ground truth)."""
+    from sgmos_tools.sim import Simulator, build_scene
+
+    sim = Simulator(build_scene(seed), sensor)
+    writer = StoreWriter(root, sensor=sim.sensor, params={"source": "map-test-sim", "frames": frames, "seed": seed})
+    poses, records = [], []
+    for i in range(frames):
+        pts, labels, pose = sim.render(i)
+        proj = project(pts, sim.sensor)
+        name = f"{i:06d}"
+        writer.write_scan(
+            name, points=pts, image=proj.image, index=proj.index, row=proj.row, col=proj.col, labels=labels
+        )
+        poses.append(pose)
+        records.append(ScanRecord(name, pts.shape[0]))
+    return writer.finalize(
+        records,
+        poses=np.stack(poses),
+        times=np.arange(frames) / sim.rate,
+        poses_source="dataset",
+        has_labels=True,
+        has_point_times=False,
+    )

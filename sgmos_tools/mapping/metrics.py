@@ -1,9 +1,17 @@
-"""Map-cleaning scores of the KTH dynamic-points-removal benchmark (method.md section 9).
+"""Map-cleaning scores of the KTH dynamic-points-removal benchmark (method.md section 9), plus a ghost count that
+the benchmark's radius rule cannot give.
 
-Every ground-truth map point (all scans in the world frame, labelled by the ground truth) counts as kept when the
-output map has a point within ``radius`` (0.05 m). SA = kept static / static, DA = removed dynamic / dynamic,
-AA = sqrt(SA * DA), HA = 2 SA DA / (SA + DA). As in the benchmark, dynamic means a moving class (251..259) and
-every other point, unlabeled included, is static.
+Benchmark rule: every ground-truth map point (all scans in the world frame, labelled by the ground truth) counts as
+kept when the output map has a point within ``radius`` (0.05 m). SA = kept static / static, DA = removed dynamic /
+dynamic, AA = sqrt(SA * DA), HA = 2 SA DA / (SA + DA). As in the benchmark, dynamic means a moving class
+(251..259) and every other point, unlabeled included, is static.
+
+The radius rule also counts a moving point as kept when a *static* point lies within 5 cm of it (a tyre on the
+road, a foot on the pavement, a pedestrian who stood still in other scans), so even a perfect map scores DA < 100.
+Hence also: every map point is credited to its nearest ground-truth point (within the radius); ``ghost_map_points``
+are the map points whose nearest ground-truth point is dynamic (ties go to static), and ``DA_nn`` is the share of
+dynamic points no map point is credited to. This needs a second pass over the static points, for the few map points
+near a dynamic one only.
 """
 
 from __future__ import annotations
@@ -19,7 +27,10 @@ BENCHMARK_RADIUS = 0.05
 
 
 class MapScorer:
-    """Accumulates kept/removed counts over ground-truth scans against one output map."""
+    """Accumulates kept/removed counts over ground-truth scans against one output map.
+
+    Pass 1: ``add`` every scan. Then, when ``needs_second_pass``, ``add_static`` every scan's static points again.
+    """
 
     def __init__(self, map_xyz: np.ndarray, radius: float = BENCHMARK_RADIUS) -> None:
         self.map_xyz = np.asarray(map_xyz, dtype=np.float64).reshape(-1, 3)
@@ -27,9 +38,13 @@ class MapScorer:
         self._index = RadiusIndex(self.map_xyz, self.radius)
         self.static = self.static_kept = self.dynamic = self.dynamic_kept = 0
         self._dynamic_parts: list[np.ndarray] = []
+        self._cand: np.ndarray | None = None  # map points within radius of a dynamic point
+        self._cand_nns: Any = None
 
     def add(self, world_xyz: np.ndarray, dynamic: np.ndarray) -> None:
         """One scan's ground-truth points (world frame) and their dynamic flags."""
+        if self._cand is not None:
+            raise RuntimeError("add() after the second pass started")
         kept = self._index.within(world_xyz)
         dynamic = np.asarray(dynamic, dtype=bool)
         self.static += int((~dynamic).sum())
@@ -39,12 +54,43 @@ class MapScorer:
         if dynamic.any():
             self._dynamic_parts.append(np.asarray(world_xyz, dtype=np.float64)[dynamic])
 
-    def ghost_map_points(self) -> int:
-        """Output map points lying within ``radius`` of a ground-truth dynamic point: the ghosts left."""
+    def _candidates(self) -> None:
+        """Nearest dynamic point (squared distance, index) of every map point within the radius of one."""
+        import open3d as o3d
+
+        self._cand = np.zeros(0, dtype=np.int64)
+        self._d_dyn = np.zeros(0)
+        self._i_dyn = np.zeros(0, dtype=np.int64)
         if not self._dynamic_parts or self.map_xyz.shape[0] == 0:
-            return 0
-        dyn = np.concatenate(self._dynamic_parts)
-        return int(RadiusIndex(dyn, self.radius).within(self.map_xyz).sum())
+            return
+        dyn = o3d.core.nns.NearestNeighborSearch(o3d.core.Tensor(np.concatenate(self._dynamic_parts)))
+        dyn.hybrid_index(self.radius)
+        idx, d2, counts = dyn.hybrid_search(o3d.core.Tensor(self.map_xyz), self.radius, 1)
+        hit = counts.numpy().reshape(-1) > 0
+        self._cand = np.flatnonzero(hit)
+        self._d_dyn = d2.numpy().reshape(-1)[hit].astype(np.float64)
+        self._i_dyn = idx.numpy().reshape(-1)[hit].astype(np.int64)
+        self._d_static = np.full(self._cand.size, np.inf)
+        if self._cand.size:
+            self._cand_nns = o3d.core.nns.NearestNeighborSearch(o3d.core.Tensor(self.map_xyz[self._cand]))
+            self._cand_nns.fixed_radius_index(self.radius)
+
+    @property
+    def needs_second_pass(self) -> bool:
+        if self._cand is None:
+            self._candidates()
+        assert self._cand is not None
+        return self._cand.size > 0
+
+    def add_static(self, world_xyz: np.ndarray) -> None:
+        """Second pass: one scan's static ground-truth points, to find the static distance of the candidates."""
+        import open3d as o3d
+
+        if not self.needs_second_pass or world_xyz.shape[0] == 0:
+            return
+        q = o3d.core.Tensor(np.ascontiguousarray(world_xyz, dtype=np.float64))
+        idx, d2, _ = self._cand_nns.fixed_radius_search(q, self.radius)
+        np.minimum.at(self._d_static, idx.numpy().astype(np.int64), d2.numpy().astype(np.float64))
 
     def result(self) -> dict[str, Any]:
         """Counts and scores in percent (None where a class has no ground-truth point)."""
@@ -54,6 +100,11 @@ class MapScorer:
         if sa is not None and da is not None:
             aa = math.sqrt(sa * da)
             ha = 2 * sa * da / (sa + da) if sa + da > 0 else 0.0
+        if self._cand is None:
+            self._candidates()
+        ghost = self._d_dyn < self._d_static if self._cand is not None and self._cand.size else np.zeros(0, bool)
+        credited = np.unique(self._i_dyn[ghost]).size if ghost.size else 0
+        da_nn = 100.0 * (self.dynamic - credited) / self.dynamic if self.dynamic else None
         return {
             "SA": sa,
             "DA": da,
@@ -63,5 +114,6 @@ class MapScorer:
             "static_kept": self.static_kept,
             "dynamic_points": self.dynamic,
             "dynamic_kept": self.dynamic_kept,
-            "ghost_map_points": self.ghost_map_points(),
+            "DA_nn": da_nn,
+            "ghost_map_points": int(ghost.sum()),
         }

@@ -1,0 +1,44 @@
+"""build-map + evaluate-map on a simulated sequence (ray-cast town with traffic, exact ground truth)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+from map_fixtures import make_sim_store
+from sgmos_tools.pipelines.build_map import build_map
+from sgmos_tools.pipelines.evaluate_map import evaluate_map
+
+
+@pytest.fixture(scope="module")
+def sim_store(tmp_path_factory: pytest.TempPathFactory):
+    return make_sim_store(tmp_path_factory.mktemp("mapsim") / "store", 20)
+
+
+@pytest.mark.parametrize("voxel", [0.0, 0.02])
+def test_ground_truth_map_is_clean(sim_store, tmp_path: Path, voxel: float) -> None:
+    out = tmp_path / "map.pcd"
+    build_map(sim_store, out, labels="ground-truth", voxel=voxel)
+    e = evaluate_map(out, sim_store)
+    assert e["dynamic_points"] > 1000  # the sequence has traffic
+    assert e["SA"] >= 99.0
+    assert e["ghost_map_points"] == 0 and e["DA_nn"] == 100.0  # no moving point is left in the map
+    # the benchmark's radius rule also counts moving points within 5 cm of static ones (tyres on the road,
+    # a pedestrian who stood still in other scans) as kept, so it stays a little under 100 %
+    assert 97.0 <= e["DA"] <= 100.0
+
+
+def test_predicted_labels_report_scores_and_dilate_helps(sim_store, tmp_path: Path) -> None:
+    from sgmos_tools.pipelines.segment_geometric import segment_geometric
+
+    segment_geometric(sim_store)  # the model-free detector writes the store's predictions
+    plain, dilated = tmp_path / "a.pcd", tmp_path / "b.pcd"
+    build_map(sim_store, plain, voxel=0.0)
+    build_map(sim_store, dilated, voxel=0.0, dilate=0.3)
+    a, b = evaluate_map(plain, sim_store), evaluate_map(dilated, sim_store)
+    for e in (a, b):
+        assert 0 < e["DA"] < 100 and 90 < e["SA"] <= 100
+        assert e["AA"] == pytest.approx(math.sqrt(e["SA"] * e["DA"]))
+        assert e["ghost_map_points"] > 0 and e["labels"] == "predictions"
+    assert b["DA"] > a["DA"] and b["ghost_map_points"] < a["ghost_map_points"]
