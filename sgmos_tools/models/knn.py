@@ -22,6 +22,19 @@ def gaussian_window(size: int, sigma: float, device: torch.device | str = "cpu")
     return (g / g.sum()).reshape(-1)
 
 
+def _k_smallest(dist: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """The k smallest per row, ties to the lower column (as a stable sort would): k argmin passes, which is
+    deterministic on every device (argmin returns the first minimum) and cheaper than sorting 25 columns."""
+    work = dist.clone()
+    vals, idx = [], []
+    for _ in range(k):
+        i = work.argmin(dim=1, keepdim=True)
+        vals.append(work.gather(1, i))
+        idx.append(i)
+        work.scatter_(1, i, torch.inf)
+    return torch.cat(vals, 1), torch.cat(idx, 1)
+
+
 def knn_vote(
     range_image: torch.Tensor,
     pred: torch.Tensor,
@@ -74,8 +87,7 @@ def knn_vote(
         nr[:, centre] = pr
         dist = (nr - pr[:, None]).abs() * weight[None, :]
         dist = torch.where(torch.isfinite(nr), dist, torch.inf)
-        dist_k, pick = torch.sort(dist, dim=1, stable=True)
-        dist_k, pick = dist_k[:, :k], pick[:, :k]
+        dist_k, pick = _k_smallest(dist, k)
         votes = torch.isfinite(dist_k)
         if cutoff > 0:
             votes &= dist_k <= cutoff
