@@ -229,3 +229,23 @@ def test_damaged_bag_is_an_input_error(tmp_path: Path) -> None:
     bad.write_bytes(b"#ROSBAG V2.0\n" + b"\x00" * 40)
     with pytest.raises(InputError, match="cannot open bag"):
         open_log(bad, kind="ros1-bag")
+
+
+def test_reading_holds_a_window_not_the_log(tmp_path: Path) -> None:
+    """Peak memory while streaming stays well below the log's size (regression: mcap's FIFO queue held it all)."""
+    import tracemalloc
+
+    pts, _ring, _sweep = spinning_cloud(16, 512)  # 8192 points, 128 KiB per message
+    path = tmp_path / "long.mcap"
+    n = 4 * REORDER_WINDOW + 40
+    with McapScanWriter(path, compression="none", chunk_size=1) as w:
+        for i in range(n):
+            w.write_cloud(pack_cloud({"x": pts[:, 0], "y": pts[:, 1], "z": pts[:, 2], "intensity": pts[:, 3]}), T0 + i)
+    log_bytes = path.stat().st_size
+    src = open_log(path, kind="mcap")
+    tracemalloc.start()
+    count = sum(1 for _ in src)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert count == n
+    assert peak < 0.4 * log_bytes, (peak, log_bytes)

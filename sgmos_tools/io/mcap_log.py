@@ -206,29 +206,43 @@ class McapBackend:
 
     def messages(self, topics: set[str] | None = None) -> Iterator[tuple[str, str, int, bytes, Any]]:
         """(topic, type, log time ns, raw bytes, decode handle) in file order, up to any damage."""
-        from mcap.reader import NonSeekingReader, SeekingReader
-
         n = 0
         with self.path.open("rb") as f:
             try:
-                if self.summary is not None and self.summary.chunk_indexes:
-                    it = SeekingReader(f).iter_messages(topics=topics, log_time_order=False)
-                else:
+                it = self._indexed(f, topics) if self.summary is not None and self.summary.chunk_indexes else None
+                if it is None:
+                    from mcap.reader import NonSeekingReader
+
                     it = NonSeekingReader(f).iter_messages(topics=topics, log_time_order=False)
                 for schema, channel, message in it:
                     n += 1
-                    yield (
-                        channel.topic,
-                        schema.name if schema else "?",
-                        message.log_time,
-                        message.data,
-                        (
-                            schema,
-                            channel,
-                        ),
-                    )
+                    handle = (schema, channel)
+                    yield channel.topic, schema.name if schema else "?", message.log_time, message.data, handle
             except Exception as e:  # truncated / corrupt data: keep what was read, report the damage
                 self._warn(f"damaged after {n} messages ({type(e).__name__}: {e}); read up to the damage")
+
+    def _indexed(self, f: Any, topics: set[str] | None) -> Iterator[tuple[Any, Any, Any]]:
+        """Messages chunk by chunk in file order, skipping chunks without the topics (one chunk in memory).
+
+        mcap's own SeekingReader queues every chunk's messages before yielding any when log_time_order is
+        False, which would hold the whole log in memory.
+        """
+        from mcap.data_stream import ReadDataStream
+        from mcap.records import Chunk, Message
+        from mcap.stream_reader import breakup_chunk
+
+        s = self.summary
+        wanted = {cid for cid, ch in s.channels.items() if topics is None or ch.topic in topics}
+        for ci in sorted(s.chunk_indexes, key=lambda c: c.chunk_start_offset):
+            if ci.message_index_offsets and not wanted & set(ci.message_index_offsets):
+                continue
+            f.seek(ci.chunk_start_offset + 1 + 8)
+            chunk = Chunk.read(ReadDataStream(f))
+            for record in breakup_chunk(chunk):
+                if isinstance(record, Message) and record.channel_id in wanted:
+                    channel = s.channels[record.channel_id]
+                    yield s.schemas.get(channel.schema_id), channel, record
+            del chunk
 
     def decode(self, data: bytes, handle: Any) -> Any:
         schema, channel = handle

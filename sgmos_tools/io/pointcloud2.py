@@ -185,17 +185,21 @@ def decode_cloud(msg: Any, *, scan_stamp_ns: int | None = None) -> DecodedCloud:
     if missing:
         raise InputError(None, f"PointCloud2 has no {', '.join(missing)} field (fields: {', '.join(names)})")
     warnings: list[str] = []
-    xyz = np.stack([_column(arr, c).astype(np.float32) for c in ("x", "y", "z")], axis=1)
+    n = arr.shape[0]
+    points = np.empty((n, 4), dtype=np.float32)
+    for j, c in enumerate(("x", "y", "z")):
+        points[:, j] = _column(arr, c)
     iname = _first(INTENSITY_NAMES, names)
     if iname is None:
-        intensity = np.zeros(arr.shape[0], dtype=np.float32)
+        points[:, 3] = 0.0
         warnings.append(f"PointCloud2 has no intensity field ({', '.join(INTENSITY_NAMES)}); using zeros")
     else:
-        intensity = _column(arr, iname).astype(np.float32)
-    keep = np.isfinite(xyz).all(axis=1) & (xyz != 0).any(axis=1)
-    dropped = int(keep.size - keep.sum())
+        points[:, 3] = _column(arr, iname)
+    # |x| + |y| + |z|: not finite for NaN / inf coordinates, 0 for no-return points
+    l1 = np.abs(points[:, 0]) + np.abs(points[:, 1]) + np.abs(points[:, 2])
+    keep = np.isfinite(l1) & (l1 > 0)
+    dropped = int(n - np.count_nonzero(keep))
     all_kept = dropped == 0
-    points = np.concatenate([xyz, intensity[:, None]], axis=1)
     points = points if all_kept else points[keep]
     header_ns = stamp_ns(_get(_get(msg, "header"), "stamp"))
     scan_ns = header_ns if scan_stamp_ns is None else int(scan_stamp_ns)
@@ -212,7 +216,7 @@ def decode_cloud(msg: Any, *, scan_stamp_ns: int | None = None) -> DecodedCloud:
     if "ring" in names:
         r = _column(arr, "ring")
         ring = (r if all_kept else r[keep]).astype(np.int32)
-    return DecodedCloud(np.ascontiguousarray(points), times, labels, ring, dropped, warnings)
+    return DecodedCloud(points, times, labels, ring, dropped, warnings)
 
 
 def pack_cloud(
