@@ -105,3 +105,39 @@ def test_bad_shapes_refused():
         net(torch.randn(1, 4, 32, 64))
     with pytest.raises(ValueError, match="even"):
         SalsaNext(5, 3, width=3)
+
+
+def test_sgmos_input_layout_and_more_scans():
+    from sgmos_tools.models.asa import asa
+    from sgmos_tools.sensors import Sensor
+
+    sensor = Sensor("t", 16, 128, 15.0, -15.0)
+    torch.manual_seed(0)
+    model = SGMOS(sensor, n_scans=3, width=4).eval()
+    assert model.mos.in_channels == 5 + 20 * 3
+    g = torch.Generator().manual_seed(1)
+    ranges = torch.rand(2, 3, 5, 16, 128, generator=g) * 20 + 1
+    ranges[:, :, 0][torch.rand(2, 3, 16, 128, generator=g) < 0.3] = -1.0
+    T = torch.eye(4, dtype=torch.float64).repeat(2, 2, 1, 1)
+    T[:, :, 0, 3] = torch.tensor([[0.5, 1.0], [0.7, 1.4]])
+    with torch.no_grad():
+        x = model.mos_input(ranges, T)
+        assert x.shape == (2, 65, 16, 128)
+        r0 = ranges[:, 0]
+        want0 = (r0 - torch.tensor(sensor.means).view(1, 5, 1, 1)) / torch.tensor(sensor.stds).view(1, 5, 1, 1)
+        empty = r0[:, 0] <= 0
+        torch.testing.assert_close(x[:, :5], want0 * (~empty[:, None]))
+        assert (x[:, :5].permute(1, 0, 2, 3)[:, empty] == 0).all()
+        torch.testing.assert_close(x[:, 5:25], model.semantic(model.normalise(r0)))
+        for k in (1, 2):
+            rk = ranges[:, k]
+            fk = model.semantic(model.normalise(rk))
+            moved = asa(fk, rk[:, 1:4], rk[:, 0] > 0, T[:, k - 1], sensor)
+            torch.testing.assert_close(x[:, 5 + 20 * k : 25 + 20 * k], moved)
+        probs = model(ranges, T)
+        assert probs.shape == (2, 3, 16, 128)
+        torch.testing.assert_close(probs.sum(1), torch.ones(2, 16, 128))
+    with pytest.raises(ValueError, match="rel_poses"):
+        model(ranges, T[:, :1])
+    with pytest.raises(ValueError, match="ranges"):
+        model(ranges[:, :2], T)
