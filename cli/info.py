@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from .common import JsonOpt, guarded, stdout_console
+from .common import JsonOpt, guarded, stderr_console, stdout_console
 
 
 @guarded
@@ -39,8 +39,18 @@ def info(
     table = Table(title=f"{data.get('kind')}: {path}", show_header=False, show_edge=False)
     table.add_column("key", style="bold")
     table.add_column("value")
+    topics = data.get("topics") if data.get("kind") != "store" else None
     for key, value in data.items():
-        if key in {"kind"}:
+        if key in {"kind", "warnings"} or (key == "topics" and topics is not None):
             continue
         table.add_row(key, Pretty(value) if isinstance(value, dict | list) else str(value))
     console.print(table)
+    if topics is not None:  # a log: one row per topic
+        t = Table(show_edge=False)
+        for col in ("topic", "type", "messages"):
+            t.add_column(col, justify="right" if col == "messages" else "left")
+        for row in topics:
+            t.add_row(row["topic"], row["type"], str(row["messages"]))
+        console.print(t)
+    for w in data.get("warnings", []):
+        stderr_console().print(f"[yellow]warning:[/] {w}")

@@ -315,7 +315,7 @@ def log_info(path: str | Path) -> dict[str, Any]:
         "messages": sum(n for _, n in table.values()),
         "start_s": None if trange is None else ns_to_seconds(trange[0]),
         "end_s": None if trange is None else ns_to_seconds(trange[1]),
-        "duration_s": None if trange is None else (trange[1] - trange[0]) * 1e-9,
+        "duration_s": None if trange is None else round((trange[1] - trange[0]) * 1e-9, 6),
         "pointcloud_topics": clouds,
         "pose_topics": [t for t, (typ, _) in table.items() if normalize_type(typ) in POSE_TYPES],
         "indexed": getattr(backend, "summary", True) is not None,
