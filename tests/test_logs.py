@@ -152,7 +152,7 @@ def test_truncated_mcap_is_read_up_to_the_damage(tmp_path: Path) -> None:
     for g, s in zip(got, scans, strict=False):
         np.testing.assert_array_equal(g.points, s.points)
     assert any("no readable summary" in w for w in src.warnings)
-    assert any("damaged after" in w for w in src.warnings)
+    assert any("cut short or corrupt" in w for w in src.warnings)
     info = log_info(cut)
     assert not info["indexed"] and info["warnings"]
     assert {t["topic"] for t in info["topics"]} == {"/points"}
@@ -164,7 +164,7 @@ def test_mcap_cut_inside_the_first_chunk_yields_nothing_but_does_not_crash(tmp_p
         for s in synthetic_scans(3):
             w.write(s)
     cut = _truncate(path, 0.5)
-    with pytest.raises(InputError, match="no sensor_msgs/PointCloud2 topic"):
+    with pytest.raises(InputError, match="holds no readable messages: cut short or corrupt"):
         open_log(cut, kind="mcap")  # the schema and channel records were in the lost chunk
     assert log_info(cut)["warnings"]
 
@@ -227,8 +227,15 @@ def test_bad_time_source(tmp_path: Path) -> None:
 def test_damaged_bag_is_an_input_error(tmp_path: Path) -> None:
     bad = tmp_path / "bad.bag"
     bad.write_bytes(b"#ROSBAG V2.0\n" + b"\x00" * 40)
+    with pytest.raises(InputError, match="holds no readable messages: cut short or corrupt"):
+        open_log(bad, kind="ros1-bag")
+    bad.write_bytes(b"not a bag at all")
     with pytest.raises(InputError, match="cannot open bag"):
         open_log(bad, kind="ros1-bag")
+    db = tmp_path / "bad.db3"
+    db.write_bytes(b"SQLite format 3\x00" + b"\xff" * 100)
+    with pytest.raises(InputError, match="cannot open bag"):
+        open_log(db, kind="ros2-bag")
 
 
 def test_reading_holds_a_window_not_the_log(tmp_path: Path) -> None:
@@ -249,3 +256,40 @@ def test_reading_holds_a_window_not_the_log(tmp_path: Path) -> None:
     tracemalloc.stop()
     assert count == n
     assert peak < 0.4 * log_bytes, (peak, log_bytes)
+
+
+def test_truncated_ros1_bag_is_read_linearly_up_to_the_damage(tmp_path: Path) -> None:
+    scans = synthetic_scans(8)
+    w, path = writer(tmp_path, "ros1-bag")
+    with w:
+        for s in scans:
+            w.write(s, np.eye(4))
+    path.write_bytes(path.read_bytes()[: int(path.stat().st_size * 0.6)])
+    src = open_log(path, kind="ros1-bag")
+    got = list(src)
+    assert 2 <= len(got) < 8 and len(src) == len(got) and src.has_labels
+    for g, s in zip(got, scans, strict=False):
+        np.testing.assert_array_equal(g.points, s.points)
+        np.testing.assert_array_equal(g.labels, s.labels)
+        np.testing.assert_array_equal(g.point_times, s.point_times)
+    assert any("reading it linearly" in w for w in src.warnings)
+    assert any("cut short or corrupt" in w for w in src.warnings)
+    assert not log_info(path)["indexed"]
+
+
+@pytest.mark.parametrize("compression", ["bz2", "lz4"])
+def test_unindexed_compressed_ros1_bag(tmp_path: Path, compression: str) -> None:
+    """A bag whose index records were lost (they follow the chunks at the end) still reads whole."""
+    scans = synthetic_scans(5)
+    path = tmp_path / "c.bag"
+    with BagScanWriter(path, profile="ros1", compression=compression) as w:
+        for s in scans:
+            w.write(s)
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) - 64])
+    src = open_log(path, kind="ros1-bag")
+    got = list(src)
+    assert len(got) == 5 and any("reading it linearly" in w for w in src.warnings)
+    for g, s in zip(got, scans, strict=True):
+        np.testing.assert_array_equal(g.points, s.points)
+        np.testing.assert_array_equal(g.labels, s.labels)

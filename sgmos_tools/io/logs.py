@@ -40,7 +40,17 @@ def open_backend(path: Path, kind: str) -> Any:
         return McapBackend(path)
     from .rosbag_log import RosbagBackend
 
-    return RosbagBackend(path)
+    try:
+        return RosbagBackend(path)
+    except InputError as e:
+        if kind != "ros1-bag":
+            raise
+        from .ros1_linear import DamagedBagError, Ros1LinearBackend
+
+        try:  # unindexed or cut short: read it front to back up to the damage
+            return Ros1LinearBackend(path, [f"{path.name}: {e.problem}; reading it linearly"])
+        except (DamagedBagError, OSError):
+            raise e from None
 
 
 def header_stamp_ns(data: bytes, encoding: str) -> int | None:
@@ -110,6 +120,9 @@ class LogSource:
         self.backend = open_backend(self.path, kind)
         self.warnings: list[str] = self.backend.warnings
         self.table, self.time_range_ns = topic_table(self.backend)
+        if not self.table:
+            why = f": {self.warnings[-1].split(': ', 1)[-1]}" if self.warnings else ""
+            raise InputError(self.path, f"holds no readable messages{why}")
         self.topic = choose_cloud_topic(self.path, self.table, topic)
         self.time_source = time_source
         self.frames = frames

@@ -206,7 +206,6 @@ class McapBackend:
 
     def messages(self, topics: set[str] | None = None) -> Iterator[tuple[str, str, int, bytes, Any]]:
         """(topic, type, log time ns, raw bytes, decode handle) in file order, up to any damage."""
-        n = 0
         with self.path.open("rb") as f:
             try:
                 it = self._indexed(f, topics) if self.summary is not None and self.summary.chunk_indexes else None
@@ -215,11 +214,10 @@ class McapBackend:
 
                     it = NonSeekingReader(f).iter_messages(topics=topics, log_time_order=False)
                 for schema, channel, message in it:
-                    n += 1
                     handle = (schema, channel)
                     yield channel.topic, schema.name if schema else "?", message.log_time, message.data, handle
             except Exception as e:  # truncated / corrupt data: keep what was read, report the damage
-                self._warn(f"damaged after {n} messages ({type(e).__name__}: {e}); read up to the damage")
+                self._warn(f"cut short or corrupt ({type(e).__name__}: {e}); read up to the damage")
 
     def _indexed(self, f: Any, topics: set[str] | None) -> Iterator[tuple[Any, Any, Any]]:
         """Messages chunk by chunk in file order, skipping chunks without the topics (one chunk in memory).

@@ -66,13 +66,11 @@ class RosbagBackend:
         conns = [c for c in self._reader.connections if topics is None or c.topic in topics]
         if not conns:
             return
-        n = 0
         try:
             for conn, t_ns, raw in self._reader.messages(connections=conns):
-                n += 1
                 yield conn.topic, conn.msgtype, int(t_ns), raw, conn
         except Exception as e:  # damaged bag: keep what was read, report the damage
-            self._warn(f"damaged after {n} messages ({type(e).__name__}: {e}); read up to the damage")
+            self._warn(f"cut short or corrupt ({type(e).__name__}: {e}); read up to the damage")
 
     def decode(self, data: bytes, handle: Any) -> Any:
         return self._reader.deserialize(data, handle.msgtype)
@@ -85,6 +83,7 @@ class BagScanWriter:
     """Scans and poses into a ROS 1 .bag (``profile='ros1'``) or a ROS 2 sqlite bag folder ('ros2').
 
     Like :class:`~sgmos_tools.io.mcap_log.McapScanWriter`; the bag appears at ``path`` only on a clean close.
+    ``compression`` ('none', 'bz2', 'lz4') applies to ROS 1 chunks.
     """
 
     def __init__(
@@ -96,6 +95,7 @@ class BagScanWriter:
         frame_id: str = "lidar",
         pose_topic: str = "/pose",
         world_frame: str = "map",
+        compression: str = "none",
     ) -> None:
         self.path = Path(path)
         self.profile = profile
@@ -108,6 +108,8 @@ class BagScanWriter:
             from rosbags.rosbag1 import Writer as Writer1
 
             self._writer: Any = Writer1(self._tmp)
+            if compression != "none":  # ROS 1 chunk compression: bz2 or lz4
+                self._writer.set_compression(Writer1.CompressionFormat[compression.upper()])
         else:
             from rosbags.rosbag2 import StoragePlugin
             from rosbags.rosbag2 import Writer as Writer2
