@@ -54,18 +54,12 @@ def test_pose_stamped_interpolated_to_scan_times(tmp_path: Path, fmt: str) -> No
         for s in synthetic_scans(N, labels=False):
             w.write(s)
         for t, P in zip(pose_times, trajectory(pose_times), strict=True):
-            w.write_pose(P, t) if fmt == "mcap" else w.write_message("/pose", *_pose(P, t))
+            w.write_pose(P, t)
     src = open_log(path, kind="mcap" if fmt == "mcap" else "ros1-bag", poses_topic="/pose")
     poses = src.dataset_poses()
     assert poses.shape == (N, 4, 4)
     np.testing.assert_allclose(poses, relative(trajectory(scan_times())), atol=1e-6)
     np.testing.assert_allclose(poses[0], np.eye(4), atol=1e-12)
-
-
-def _pose(P: np.ndarray, t: float) -> tuple[str, object, float]:
-    from sgmos_tools.io.ros_msgs import POSE_STAMPED, pose_message
-
-    return POSE_STAMPED, pose_message(P, t, "map", "ros1"), t
 
 
 def _write_tf_log(path: Path, *, static: bool = True, odometry: bool = False) -> None:

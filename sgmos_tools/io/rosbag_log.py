@@ -136,12 +136,11 @@ class BagScanWriter:
     def write(self, scan: Scan, pose: np.ndarray | None = None) -> None:
         self.write_cloud(pack_cloud(scan_columns(scan.points, scan.point_times, scan.labels)), scan.stamp)
         if pose is not None:
-            self.write_message(
-                self.pose_topic,
-                POSE_STAMPED,
-                pose_message(pose, scan.stamp, self.world_frame, self.profile),
-                scan.stamp,
-            )
+            self.write_pose(pose, scan.stamp)
+
+    def write_pose(self, pose: np.ndarray, stamp: float) -> None:
+        msg = pose_message(pose, stamp, self.world_frame, self.profile)
+        self.write_message(self.pose_topic, POSE_STAMPED, msg, stamp)
 
     def close(self) -> None:
         self._writer.close()
