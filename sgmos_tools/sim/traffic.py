@@ -18,8 +18,8 @@ from .town import CURB, LANE_OFFSET, SIDEWALK_OFFSET
 from .trajectories import Path, SpeedProfile, Trajectory, drive_profile, keyframe_profile, lane
 
 # The ego's block loop, counter-clockwise, as street-centreline waypoints (starts on a straight).
-LOOP = np.array([[20.0, 0.0], [70.0, 0.0], [70.0, 70.0], [0.0, 70.0], [0.0, 0.0]])
-LOOP_CW = np.array([[20.0, 0.0], [0.0, 0.0], [0.0, 70.0], [70.0, 70.0], [70.0, 0.0]])
+LOOP = np.array([[35.0, 0.0], [70.0, 0.0], [70.0, 70.0], [0.0, 70.0], [0.0, 0.0]])
+LOOP_CW = np.array([[35.0, 0.0], [0.0, 0.0], [0.0, 70.0], [70.0, 70.0], [70.0, 0.0]])
 TURN_RADIUS = 9.0
 DT = 0.04
 
@@ -45,7 +45,7 @@ def build_traffic(
 
     centre = Path(LOOP, TURN_RADIUS, closed=True)
     ego_lane = lane(LOOP, LANE_OFFSET, TURN_RADIUS, closed=True)
-    stop_line = (float(g_ego.uniform(28.0, 36.0)), float(g_ego.uniform(2.0, 3.5)))
+    stop_line = (float(g_ego.uniform(9.0, 13.0)), float(g_ego.uniform(1.5, 2.5)))
     lead2 = drive_profile(ego_lane, s0=g_ego.uniform(48, 60), v0=7.0, cruise=g_ego.uniform(8.0, 9.5),
                           duration=horizon, stops=(stop_line,), dt=DT)  # fmt: skip
     lead1 = drive_profile(ego_lane, s0=g_ego.uniform(18, 26), v0=7.0, cruise=g_ego.uniform(8.5, 10.0),

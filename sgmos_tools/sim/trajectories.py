@@ -226,15 +226,15 @@ def drive_profile(
                 key = (j, round((s - ss) / L) if path.closed else 0)
                 if key in done or d < -1.0 or d > 60.0:
                     continue
-                vt = min(vt, math.sqrt(2.0 * 2.0 * max(d - 0.3, 0.0)))
-                if d < 0.6 and v < 0.3:
+                vt = min(vt, math.sqrt(2.0 * 2.0 * max(d - 0.6, 0.0)))
+                if d < 1.2 and (v < 0.5 or d < 0.3):
                     hold_until = t + dwell
                     done.add(key)
                     vt = 0.0
         if lead is not None:
             gap = float(lead[k]) - s - spacing
             vt = min(vt, max(gap, 0.0) / 1.2)
-        a = min(max((vt - v) / 0.8, -4.0), 1.5)
+        a = min(max((vt - v) / 0.5, -4.0), 1.5)
         v = max(v + a * dt, 0.0)
         s += v * dt
     return SpeedProfile(out, dt)
