@@ -133,7 +133,7 @@ def build_map(
             s.check(sel)
 
     grid_voxel = voxel if voxel > 0 else (vote_voxel or DEFAULT_VOTE_VOXEL) if vote is not None else None
-    grid = VoxelGrid(grid_voxel) if grid_voxel else None
+    grid = VoxelGrid(grid_voxel, votes=vote is not None) if grid_voxel else None
     raw_parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]] = []
     c = dict.fromkeys(("read", "used", "moving", "dilated", "spared", "no_sem"), 0)
     lo = min_range or 0.0
@@ -180,14 +180,18 @@ def build_map(
         keep_voxel = n_static > vote * (n_static + n_moving)
     if voxel > 0:
         assert grid is not None
-        if keep_voxel is None:
-            kept, gone = grid.cloud("static"), grid.cloud("moving")
-        else:
-            kept, gone = grid.cloud("all", keep_voxel), grid.cloud("all", ~keep_voxel)
-        map_xyz, map_i, rem_xyz, rem_i = kept.xyz, kept.intensity, gone.xyz, gone.intensity
+        kept = grid.cloud("static") if keep_voxel is None else grid.cloud("all", keep_voxel)
+        map_xyz, map_i = kept.xyz, kept.intensity
+        del kept
+        rem_xyz, rem_i = np.zeros((0, 3)), np.zeros(0)
+        n_removed = grid.occupied("moving") if keep_voxel is None else grid.occupied("all", ~keep_voxel)
+        if dyn is not None or preview is not None:  # the removed cloud only when someone looks at it
+            gone = grid.cloud("moving") if keep_voxel is None else grid.cloud("all", ~keep_voxel)
+            rem_xyz, rem_i = gone.xyz, gone.intensity
     else:
         map_xyz, map_i, rem_xyz, rem_i = _split_raw(raw_parts, keep_voxel)
         raw_parts.clear()
+        n_removed = rem_xyz.shape[0]
 
     write_cloud(out, map_xyz, map_i)
     if dyn is not None:
@@ -217,7 +221,7 @@ def build_map(
         points_dilated=c["dilated"],
         points_spared=c["spared"],
         map_points=int(map_xyz.shape[0]),
-        removed_points=int(rem_xyz.shape[0]),
+        removed_points=n_removed,
         voxel=float(voxel),
         labels=source.describe() if source is not None else "none (moving points kept)",
         seconds=time.perf_counter() - t0,

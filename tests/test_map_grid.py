@@ -88,3 +88,20 @@ def test_static_and_moving_are_kept_apart_and_votes_take_per_scan_majority() -> 
     assert grid.cloud("moving").intensity[0] == pytest.approx(4.0)
     assert grid.cloud("all").intensity[0] == pytest.approx(2.5)
     assert len(grid.cloud("all", np.array([False])).keys) == 0
+
+
+def test_memory_grows_with_voxels_not_with_scans() -> None:
+    """Revisiting the same place for many scans must not grow the grid; new places grow it."""
+    rng = np.random.default_rng(2)
+    grid = VoxelGrid(0.1, votes=False)
+    place = (rng.integers(0, 50, (20000, 3)) + 0.5) * 0.1  # voxel centres
+    for _ in range(3):
+        grid.add(place, np.zeros(20000), np.zeros(20000, bool))
+    size, n = grid.nbytes, len(grid)
+    for _ in range(30):
+        jitter = place + rng.uniform(-0.04, 0.04, place.shape)  # new samples of the same surfaces
+        grid.add(jitter, np.zeros(20000), np.zeros(20000, bool))
+    assert grid.nbytes == size and len(grid) == n
+    grid.add(place + 100.0, np.zeros(20000), np.zeros(20000, bool))
+    assert grid.nbytes > size
+    assert grid.nbytes < 200 * len(grid)  # bytes per voxel stay small (sums, counts, key, hash slots)

@@ -73,36 +73,15 @@ def _lookup_insert(
 
 @numba.njit(cache=True, nogil=True)
 def _accumulate(
-    slots: np.ndarray,
-    xyzi: np.ndarray,
-    moving: np.ndarray,
-    sums: np.ndarray,
-    counts: np.ndarray,
-    votes: np.ndarray,
-    cur: np.ndarray,
-    touched: np.ndarray,
+    slots: np.ndarray, xyzi: np.ndarray, moving: np.ndarray, sums: np.ndarray, counts: np.ndarray
 ) -> None:  # pragma: no cover - compiled
-    """Add one scan's points to their voxels' sums (index 0 static, 1 moving), then give every voxel the scan
-    touched one sighting: moving when its moving points in this scan are at least as many as its static ones."""
-    nt = 0
+    """Add points to their voxels' sums and counts (index 0 static, 1 moving), in input order."""
     for i in range(slots.shape[0]):
         s = slots[i]
         m = 1 if moving[i] else 0
         for c in range(4):
             sums[m, s, c] += xyzi[i, c]
         counts[m, s] += 1
-        if cur[0, s] == 0 and cur[1, s] == 0:
-            touched[nt] = s
-            nt += 1
-        cur[m, s] += 1
-    for j in range(nt):
-        s = touched[j]
-        if cur[1, s] >= cur[0, s]:
-            votes[1, s] += 1
-        else:
-            votes[0, s] += 1
-        cur[0, s] = 0
-        cur[1, s] = 0
 
 
 @dataclass(frozen=True)
@@ -115,45 +94,64 @@ class VoxelCloud:
     keys: np.ndarray
 
 
-class VoxelGrid:
-    """Fixed-origin voxel accumulation of labelled scans; ``static_cloud`` / ``moving_cloud`` give the results."""
+def _table_size(slots: int) -> int:
+    """Hash-table length for ``slots`` voxels: a power of two, load factor at most one half."""
+    return 1 << max(int(2 * slots - 1).bit_length(), 4)
 
-    def __init__(self, voxel: float, *, capacity: int = 1 << 16) -> None:
+
+class VoxelGrid:
+    """Fixed-origin voxel accumulation of labelled scans; ``cloud`` gives the voxel means.
+
+    Per voxel: its key (8 B), float64 sums of x, y, z, intensity for static and moving points (64 B), two int32
+    counts (8 B), two int32 votes when ``votes`` (8 B), and 2-4 int32 hash-table entries; slot arrays grow by 1.5x.
+    """
+
+    def __init__(self, voxel: float, *, votes: bool = True, capacity: int = 1 << 16) -> None:
         if not voxel > 0:
             raise ConfigError(f"voxel size must be positive, got {voxel}")
         self.voxel = float(voxel)
         self.n = 0
-        cap = 1 << max(int(capacity - 1).bit_length(), 4)
-        self._table = np.full(2 * cap, _EMPTY, dtype=np.int64)
+        cap = max(int(capacity), 16)
+        self._table = np.full(_table_size(cap), _EMPTY, dtype=np.int32)
         self._keys = np.zeros(cap, dtype=np.int64)
         self._sums = np.zeros((2, cap, 4), dtype=np.float64)
-        self._counts = np.zeros((2, cap), dtype=np.int64)
-        self._votes = np.zeros((2, cap), dtype=np.int32)
-        self._cur = np.zeros((2, cap), dtype=np.int32)
+        self._counts = np.zeros((2, cap), dtype=np.int32)
+        self._votes = np.zeros((2, cap), dtype=np.int32) if votes else None
 
     def __len__(self) -> int:
         return self.n
 
     @property
+    def capacity(self) -> int:
+        return int(self._keys.shape[0])
+
+    @property
     def nbytes(self) -> int:
-        return sum(a.nbytes for a in (self._table, self._keys, self._sums, self._counts, self._votes, self._cur))
+        arrays = (self._table, self._keys, self._sums, self._counts, self._votes)
+        return sum(a.nbytes for a in arrays if a is not None)
 
     def _grow(self, need: int) -> None:
-        cap = self._keys.shape[0]
+        cap = self.capacity
         if need <= cap:
             return
-        new = cap
-        while new < need:
-            new *= 2
-        self._keys = np.concatenate([self._keys, np.zeros(new - cap, dtype=np.int64)])
-        self._sums = np.concatenate([self._sums, np.zeros((2, new - cap, 4))], axis=1)
-        self._counts = np.concatenate([self._counts, np.zeros((2, new - cap), dtype=np.int64)], axis=1)
-        self._votes = np.concatenate([self._votes, np.zeros((2, new - cap), dtype=np.int32)], axis=1)
-        self._cur = np.concatenate([self._cur, np.zeros((2, new - cap), dtype=np.int32)], axis=1)
-        # rehash the existing keys into a table twice the slot capacity (load factor <= 1/2)
-        self._table = np.full(2 * new, _EMPTY, dtype=np.int64)
-        scratch = np.empty(self.n, dtype=np.int64)
-        _lookup_insert(self._table, np.zeros(new, dtype=np.int64), 0, self._keys[: self.n].copy(), scratch)
+        new = max(need, cap + cap // 2)
+
+        def grown(a: np.ndarray, axis: int) -> np.ndarray:
+            shape = list(a.shape)
+            shape[axis] = new
+            b = np.zeros(shape, dtype=a.dtype)
+            b[(slice(None),) * axis + (slice(0, cap),)] = a
+            return b
+
+        self._keys = grown(self._keys, 0)
+        self._sums = grown(self._sums, 1)
+        self._counts = grown(self._counts, 1)
+        if self._votes is not None:
+            self._votes = grown(self._votes, 1)
+        if self._table.shape[0] < _table_size(new):  # rehash; slot ids stay (keys go in in slot order)
+            self._table = np.full(_table_size(new), _EMPTY, dtype=np.int32)
+            scratch = np.empty(self.n, dtype=np.int64)
+            _lookup_insert(self._table, np.zeros(new, dtype=np.int64), 0, self._keys[: self.n].copy(), scratch)
 
     def slots(self, xyz: np.ndarray) -> np.ndarray:
         """Slot (dense voxel id, in order of first appearance) of every point; new voxels are created."""
@@ -170,16 +168,30 @@ class VoxelGrid:
         xyzi[:, :3] = xyz
         xyzi[:, 3] = intensity
         mv = np.ascontiguousarray(moving, dtype=np.bool_)
-        touched = np.empty(slots.shape[0], dtype=np.int64)
-        _accumulate(slots, xyzi, mv, self._sums, self._counts, self._votes, self._cur, touched)
+        _accumulate(slots, xyzi, mv, self._sums, self._counts)
+        if self._votes is not None:  # one vote per voxel this scan touched: moving iff moving >= static points
+            uniq, inv = np.unique(slots, return_inverse=True)
+            n_moving = np.bincount(inv.reshape(-1), weights=mv, minlength=uniq.size)
+            n_all = np.bincount(inv.reshape(-1), minlength=uniq.size)
+            seen_moving = 2 * n_moving >= n_all
+            self._votes[1, uniq[seen_moving]] += 1
+            self._votes[0, uniq[~seen_moving]] += 1
         return slots
 
     def votes(self) -> tuple[np.ndarray, np.ndarray]:
         """Per slot: in how many scans the voxel was seen static, and seen moving (per-scan point majority)."""
+        if self._votes is None:
+            raise RuntimeError("this grid was made with votes=False")
         return self._votes[0, : self.n].copy(), self._votes[1, : self.n].copy()
 
     def counts(self) -> tuple[np.ndarray, np.ndarray]:
         return self._counts[0, : self.n].copy(), self._counts[1, : self.n].copy()
+
+    def occupied(self, which: str, select: np.ndarray | None = None) -> int:
+        """How many voxels ``cloud(which, select)`` would return, without building it."""
+        s, m = self._counts[0, : self.n], self._counts[1, : self.n]
+        keep = {"static": s > 0, "moving": m > 0, "all": (s > 0) | (m > 0)}[which]
+        return int((keep & select).sum() if select is not None else keep.sum())
 
     def cloud(self, which: str, select: np.ndarray | None = None) -> VoxelCloud:
         """Voxel means of 'static', 'moving' or 'all' points, over the voxels in ``select`` (bool per slot) that
@@ -187,7 +199,7 @@ class VoxelGrid:
         n = self.n
         if which == "all":
             sums = self._sums[0, :n] + self._sums[1, :n]
-            count = self._counts[0, :n] + self._counts[1, :n]
+            count = self._counts[0, :n].astype(np.int64) + self._counts[1, :n]
         else:
             m = {"static": 0, "moving": 1}[which]
             sums, count = self._sums[m, :n], self._counts[m, :n]
@@ -196,6 +208,6 @@ class VoxelGrid:
             keep &= select
         idx = np.flatnonzero(keep)
         idx = idx[np.argsort(self._keys[idx], kind="stable")]
-        c = count[idx]
+        c = count[idx].astype(np.int64)
         mean = sums[idx] / c[:, None]
         return VoxelCloud(mean[:, :3], mean[:, 3], c, self._keys[idx].copy())
