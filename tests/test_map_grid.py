@@ -102,6 +102,7 @@ def test_memory_grows_with_voxels_not_with_scans() -> None:
         jitter = place + rng.uniform(-0.04, 0.04, place.shape)  # new samples of the same surfaces
         grid.add(jitter, np.zeros(20000), np.zeros(20000, bool))
     assert grid.nbytes == size and len(grid) == n
-    grid.add(place + 100.0, np.zeros(20000), np.zeros(20000, bool))
-    assert grid.nbytes > size
+    elsewhere = rng.uniform(100, 200, (200000, 3))  # new ground: the grid must grow
+    grid.add(elsewhere, np.zeros(200000), np.zeros(200000, bool))
+    assert grid.nbytes > size and len(grid) > 200000
     assert grid.nbytes < 200 * len(grid)  # bytes per voxel stay small (sums, counts, key, hash slots)
