@@ -24,8 +24,9 @@ from .visibility import FREE, HIT, classify
 class Detection:
     """Per point of one scan, in the scan's original order.
 
-    mos: MOS class (1 static, 2 moving). prob: moving probability, n_free / (n_free + n_hit + 1) (raised to 0.5
-    for points joined by region growing). n_free, n_hit: how many neighbouring scans saw through / hit the point.
+    mos: MOS class (1 static, 2 moving). prob: moving probability, the largest n_free / (n_free + n_hit + 1) of the
+    vote bands (raised to 0.5 for points joined by region growing). n_free, n_hit: how many neighbouring scans saw
+    through / hit the point (all of them).
     """
 
     mos: np.ndarray
@@ -60,13 +61,13 @@ class GeometricDetector:
             self._cache.move_to_end(i)
         return img
 
-    def votes(self, t: int, xyz: np.ndarray, normals: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, ...]:
-        """(n_free, n_hit) per point of scan t over its neighbouring scans."""
+    def states(self, t: int, xyz: np.ndarray, normals: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, ...]:
+        """(offsets (K,), states (K, N) int8 NONE/FREE/HIT) of scan t's points against each neighbouring scan."""
         p, store = self.params, self.store
-        n_free = np.zeros(xyz.shape[0], dtype=np.int16)
-        n_hit = np.zeros(xyz.shape[0], dtype=np.int16)
-        for j in neighbours(t, len(store), p):
-            state = classify(
+        js = neighbours(t, len(store), p)
+        out = np.zeros((len(js), xyz.shape[0]), dtype=np.int8)
+        for k, j in enumerate(js):
+            out[k] = classify(
                 xyz,
                 normals,
                 active,
@@ -82,9 +83,26 @@ class GeometricDetector:
                 default_incidence=p.default_incidence,
                 ego_range=p.ego_range,
             )
-            n_free += state == FREE
-            n_hit += state == HIT
-        return n_free, n_hit
+        return np.asarray(js, dtype=np.int64) - t, out
+
+    def vote(self, offsets: np.ndarray, states: np.ndarray) -> tuple[np.ndarray, ...]:
+        """(moving, prob, n_free, n_hit) per point: the vote rule over the scans at least m apart, for each m of
+        ``vote_from``; a slow object still answers HIT from near scans, yet far ones see through its place."""
+        p = self.params
+        moving = np.zeros(states.shape[1], dtype=bool)
+        prob = np.zeros(states.shape[1], dtype=np.float32)
+        n_free_all = n_hit_all = None
+        for m in sorted(set(p.vote_from)):
+            sel = np.abs(offsets) >= m
+            n_free = np.count_nonzero(states[sel] == FREE, axis=0).astype(np.int16)
+            n_hit = np.count_nonzero(states[sel] == HIT, axis=0).astype(np.int16)
+            if n_free_all is None:
+                n_free_all, n_hit_all = n_free, n_hit
+            moving |= (n_free >= p.min_free) & (n_free >= p.free_ratio * (n_free + n_hit))
+            prob = np.maximum(prob, n_free / (n_free + n_hit + 1.0))
+        if n_free_all is None:
+            n_free_all = n_hit_all = np.zeros(states.shape[1], dtype=np.int16)
+        return moving, prob, n_free_all, n_hit_all
 
     def detect(self, t: int) -> Detection:
         """MOS classes and moving probabilities of every point of scan t."""
@@ -99,9 +117,9 @@ class GeometricDetector:
         normals = np.full(xyz.shape, np.nan, dtype=np.float32)
         normals[on_image] = normal_img[row[on_image], col[on_image]]
 
-        n_free, n_hit = self.votes(t, xyz, normals, active)
-        moving = active & (n_free >= p.min_free) & (n_free >= p.free_ratio * (n_free + n_hit))
-        prob = (n_free / (n_free + n_hit + 1.0)).astype(np.float32)
+        offsets, states = self.states(t, xyz, normals, active)
+        moving, prob, n_free, n_hit = self.vote(offsets, states)
+        moving &= active
         grown_count = 0
         if p.grow and moving.any():
             grown = self._grow(image, store.index_map(t), moving, n_free, n_hit, normal_img)

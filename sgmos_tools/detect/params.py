@@ -31,6 +31,7 @@ class GeometricParams:
     ego_range: float = 2.5  # points and query returns nearer than this carry no evidence
     min_free: int = 2  # vote: n_free >= min_free and n_free >= free_ratio * (n_free + n_hit)
     free_ratio: float = 0.5
+    vote_from: tuple[int, ...] = (1,)  # also vote over only the scans at least this far apart (slow movers)
     grow: bool = True  # region growing from moving seeds over connected pixels of similar range
     grow_tau0: float = 0.15
     grow_rel: float = 0.02
@@ -49,6 +50,9 @@ class GeometricParams:
             raise ConfigError("geometric parameters near/far select no neighbouring scans")
         if not 0.0 < self.max_incidence < 90.0 or not 0.0 <= self.default_incidence < 90.0:
             raise ConfigError("geometric incidence angles must lie in [0, 90) degrees")
+        object.__setattr__(self, "vote_from", tuple(int(m) for m in self.vote_from))
+        if not self.vote_from or min(self.vote_from) < 1:
+            raise ConfigError("geometric parameter vote_from needs offsets >= 1")
         if not 0.0 <= self.free_ratio <= 1.0:
             raise ConfigError("geometric parameter free_ratio must lie in [0, 1]")
         for name in ("tau0", "tau_rel", "beam_scale", "ego_range", "grow_tau0", "grow_rel"):

@@ -1,0 +1,121 @@
+"""Moving IoU and map scores of the geometric (model-free) detector on simulated sequences.
+
+Tuning and reporting are kept apart: tune with ``--seeds 0 1 --grid``, report with ``--seeds 7`` (a sequence no
+setting was chosen on). Prints one JSON line per (seed, poses, setting) and a markdown table.
+
+    python benchmarks/bench_geometric.py --seeds 0 1 --grid
+    python benchmarks/bench_geometric.py --seeds 7 --map --poses dataset kiss-icp
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from sgmos_tools.pipelines.preprocess import preprocess_input
+from sgmos_tools.pipelines.segment_geometric import segment_geometric
+
+from sgmos_tools.labels import MOS_MOVING, MOS_STATIC, MOVABLE_RAW, semantic_of, to_mos
+from sgmos_tools.metrics import ConfusionMOS
+from sgmos_tools.store import SequenceStore
+
+GRID = {
+    "tau0": [0.15, 0.2, 0.3],
+    "window_rows": [1],
+    "window_cols": [1, 2],
+    "min_free": [2, 3],
+    "grow": [False, True],
+}
+
+
+def simulated_store(work: Path, seed: int, frames: int, sensor: str, poses: str) -> SequenceStore:
+    """Simulate (once per seed) and preprocess with the given pose source."""
+    from sgmos_tools.pipelines.simulate import simulate
+
+    raw = work / f"sim-{seed}-{frames}"
+    if not (raw / "sequences" / "00" / "poses.txt").is_file():
+        simulate(raw, frames=frames, sensor="hdl64", seed=seed, fmt="kitti")
+    (res,) = preprocess_input(raw / "sequences" / "00", work / f"store-{seed}-{frames}-{sensor}-{poses}",
+                              sensor=sensor, poses=poses)  # fmt: skip
+    return res.store
+
+
+def score(store: SequenceStore, pred_dir: Path) -> dict[str, Any]:
+    """Moving IoU (one confusion matrix over all scans) and false-positive rates per kind of static point."""
+    from sgmos_tools.io.predictions import read_prediction
+
+    conf = ConfusionMOS()
+    fp = {"parked_car": [0, 0], "structure": [0, 0]}
+    movable = np.array(sorted(MOVABLE_RAW))
+    for i, name in enumerate(store.names):
+        gt_raw = store.labels(i)
+        pred_raw = read_prediction(pred_dir, name, expected=store.num_points(i))
+        conf.add(pred_raw, gt_raw)
+        gt, pred, sem = to_mos(gt_raw), to_mos(pred_raw), semantic_of(gt_raw)
+        static = gt == MOS_STATIC
+        car = static & (sem == 10)
+        structure = static & ~np.isin(sem, movable)
+        for key, m in (("parked_car", car), ("structure", structure)):
+            fp[key][0] += int(np.count_nonzero(pred[m] == MOS_MOVING))
+            fp[key][1] += int(np.count_nonzero(m))
+    d = conf.as_dict()
+    out = {k: d[k] for k in ("iou_moving", "precision", "recall", "gt_moving")}
+    for key, (n, tot) in fp.items():
+        out[f"fp_rate_{key}"] = n / tot if tot else None
+    return out
+
+
+def map_scores(store: SequenceStore, work: Path, tag: str) -> dict[str, Any]:
+    """SA / DA / AA of the raw-resolution map built from the store's predictions (benchmark radius 0.05 m)."""
+    from sgmos_tools.pipelines.build_map import build_map
+    from sgmos_tools.pipelines.evaluate_map import evaluate_map
+
+    path = work / f"map-{tag}.ply"
+    build_map(store, path, labels="predictions", voxel=0.0, drop_moving=True)
+    r = evaluate_map(path, store)
+    return {k: r[k] for k in ("SA", "DA", "AA") if k in r} or r
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seeds", type=int, nargs="+", default=[7])
+    ap.add_argument("--frames", type=int, default=60)
+    ap.add_argument("--sensor", default="hdl64-512")
+    ap.add_argument("--poses", nargs="+", default=["dataset"])
+    ap.add_argument("--grid", action="store_true", help="Try every setting of GRID (tuning seeds only).")
+    ap.add_argument("--set", default="{}", help="JSON parameter overrides for a single run.")
+    ap.add_argument("--map", action="store_true", help="Also build the map and score SA/DA/AA.")
+    ap.add_argument("--work", type=Path, default=Path("/tmp/sgmos-bench-geometric"))
+    args = ap.parse_args()
+    settings = (
+        [dict(zip(GRID, v, strict=True)) for v in itertools.product(*GRID.values())]
+        if args.grid
+        else [json.loads(args.set)]
+    )
+    rows = []
+    for seed, poses in itertools.product(args.seeds, args.poses):
+        store = simulated_store(args.work, seed, args.frames, args.sensor, poses)
+        for k, params in enumerate(settings):
+            t0 = time.perf_counter()
+            res = segment_geometric(store, force=True, **params)
+            row = {"seed": seed, "poses": poses, "params": params, **score(store, res.out_dir)}
+            row["s_per_scan"] = round((time.perf_counter() - t0) / len(store), 3)
+            if args.map:
+                row.update(map_scores(store, args.work, f"{seed}-{poses}-{k}"))
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    print("\n| seed | poses | params | moving IoU % | precision % | recall % | FP parked cars % | FP structure % |")
+    print("|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        pct = [f"{100 * r[k]:.2f}" if r[k] is not None else "-" for k in
+               ("iou_moving", "precision", "recall", "fp_rate_parked_car", "fp_rate_structure")]  # fmt: skip
+        print(f"| {r['seed']} | {r['poses']} | `{json.dumps(r['params'])}` | " + " | ".join(pct) + " |")
+
+
+if __name__ == "__main__":
+    main()
