@@ -3,9 +3,9 @@
 Writes HDL-64-sized scans (about 124k points, float32 x, y, z, intensity, t; a real KITTI scan with per-scan
 jitter) into a log in /tmp, then reads it back in a fresh process per size: every scan decoded from its
 PointCloud2 field table, as `sgmos-tools preprocess` receives them. Peak RSS that stays the same from the
-smallest to the largest log shows the reader is flat in the log's length. Finally a short preprocess (projection
-+ store writes, poses from the log's /pose topic so KISS-ICP is left out) gives the end-to-end rate.
-Logs are deleted afterwards.
+smallest to the largest log shows the reader is flat in the log's length. Finally a short preprocess of the
+smallest log (hdl64 projection, store writes, poses from the log's /pose topic, and KISS-ICP, which preprocess
+still runs for its drift report) gives the end-to-end rate. Logs are deleted afterwards.
 
     python benchmarks/bench_logs.py                          # 0.5 GB and 2 GB MCAP logs
     python benchmarks/bench_logs.py --sizes 0.5,2 --formats mcap,ros1-bag,ros2-bag

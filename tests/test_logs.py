@@ -16,7 +16,7 @@ from sgmos_tools.io.mcap_log import McapScanWriter
 from sgmos_tools.io.pointcloud2 import pack_cloud
 from sgmos_tools.io.rosbag_log import BagScanWriter
 
-FORMATS = ["mcap-ros2", "mcap-ros1", "ros1-bag", "ros2-bag", "db3"]
+FORMATS = ["mcap-ros2", "mcap-ros1", "ros1-bag", "ros2-bag", "db3", "ros2-bag-mcap"]
 
 
 def writer(tmp: Path, fmt: str, **kw: Any) -> tuple[Any, Path]:
@@ -28,11 +28,14 @@ def writer(tmp: Path, fmt: str, **kw: Any) -> tuple[Any, Path]:
         p = tmp / "log.bag"
         return BagScanWriter(p, profile="ros1", **kw), p
     p = tmp / "bag2"
-    return BagScanWriter(p, profile="ros2", **kw), (p / "bag2.db3" if fmt == "db3" else p)
+    storage = "mcap" if fmt == "ros2-bag-mcap" else "sqlite3"
+    return BagScanWriter(p, profile="ros2", storage=storage, **kw), (p / "bag2.db3" if fmt == "db3" else p)
 
 
 def kind_of(fmt: str) -> str:
-    return {"ros1-bag": "ros1-bag", "ros2-bag": "ros2-bag", "db3": "ros2-bag"}.get(fmt, "mcap")
+    return {"ros1-bag": "ros1-bag", "ros2-bag": "ros2-bag", "db3": "ros2-bag", "ros2-bag-mcap": "ros2-bag"}.get(
+        fmt, "mcap"
+    )
 
 
 @pytest.mark.parametrize("fmt", FORMATS)
@@ -293,3 +296,28 @@ def test_unindexed_compressed_ros1_bag(tmp_path: Path, compression: str) -> None
     for g, s in zip(got, scans, strict=True):
         np.testing.assert_array_equal(g.points, s.points)
         np.testing.assert_array_equal(g.labels, s.labels)
+
+
+def test_undecodable_messages_are_skipped_and_reported(tmp_path: Path) -> None:
+    from sgmos_tools.io.ros_msgs import POINTCLOUD2
+
+    garbage = b"\x00\x01\x00\x00" + (1_700_000_001).to_bytes(4, "little") + b"\x00" * 4 + b"\xff" * 12
+    path = tmp_path / "bad.mcap"
+    scans = synthetic_scans(3)
+    with McapScanWriter(path) as w:
+        w.write(scans[0])
+        w._log.write_raw("/points", POINTCLOUD2, garbage, 1_700_000_001_000_000_000)
+        w.write(scans[1])
+    src = open_log(path, kind="mcap")
+    got = list(src)
+    assert len(got) == 2
+    np.testing.assert_array_equal(got[1].points, scans[1].points)
+    assert any(
+        "skipped 1 messages that cannot be decoded (first: /points message 2: cannot decode" in w for w in src.warnings
+    )
+    # a topic whose first message cannot be decoded is an error, not an empty store
+    path2 = tmp_path / "bad2.mcap"
+    with McapScanWriter(path2) as w:
+        w._log.write_raw("/points", POINTCLOUD2, garbage, 1_700_000_001_000_000_000)
+    with pytest.raises(InputError, match=r"/points message 0: cannot decode"):
+        list(open_log(path2, kind="mcap"))

@@ -69,9 +69,8 @@ def interpolate_poses(times: np.ndarray, poses: np.ndarray, at: np.ndarray, *, w
 
 def _read(source: Any, topics: set[str]) -> dict[str, list[tuple[float, str, str, np.ndarray]]]:
     out: dict[str, list[tuple[float, str, str, np.ndarray]]] = defaultdict(list)
-    backend = source.backend
-    for topic, typ, _log, data, handle in backend.messages(topics):
-        out[topic].extend(poses_from_message(backend.decode(data, handle), typ))
+    for i, (topic, typ, _log, data, handle) in enumerate(source.backend.messages(topics)):
+        out[topic].extend(poses_from_message(source.decode(data, handle, topic, i), typ))
     return out
 
 

@@ -157,10 +157,17 @@ class LogSource:
         n = self.message_count
         return len(range(n)[self.frames]) if self.frames is not None else n
 
+    def decode(self, data: bytes, handle: Any, topic: str, index: int) -> Any:
+        """One message decoded by the log's library; a message it cannot decode is an InputError naming it."""
+        try:
+            return self.backend.decode(data, handle)
+        except Exception as e:  # each library raises its own decode errors (struct, its McapError, SerdeError)
+            raise InputError(self.path, f"{topic} message {index}: cannot decode ({type(e).__name__}: {e})") from None
+
     def _first_message(self) -> Any:
         if self._first is None:
             for _topic, _typ, _t, data, handle in self.backend.messages({self.topic}):
-                self._first = self.backend.decode(data, handle)
+                self._first = self.decode(data, handle, self.topic, 0)
                 break
         return self._first
 
@@ -231,14 +238,20 @@ class LogSource:
         return self._stamps
 
     def __iter__(self) -> Iterator[Scan]:
-        labels_expected = self.has_labels
+        """Decoded scans in time order; a message that cannot be decoded (after the first) is skipped and
+        counted in ``warnings``, so one corrupt message does not stop a long log."""
+        labels_expected = self.has_labels  # also decodes the first message: a topic that never decodes fails here
+        bad: list[str] = []
         for i, key, data, handle in self._selected():
-            msg = self.backend.decode(data, handle)
             stamp = ns_to_seconds(key)
             try:
+                msg = self.decode(data, handle, self.topic, i)
                 cloud = decode_cloud(msg, scan_stamp_ns=key)
             except InputError as e:
-                raise InputError(self.path, f"{self.topic} message {i}: {e.problem}") from None
+                where = f"{self.topic} message {i}: "
+                bad.append(e.problem if e.problem.startswith(where) else where + e.problem)
+                self._warn_bad(bad)
+                continue
             for w in cloud.warnings:
                 self._warn(f"{self.path.name} {self.topic}: {w}")
             if labels_expected and cloud.labels is None:
@@ -256,6 +269,11 @@ class LogSource:
                 labels=cloud.labels if labels_expected else None,
                 point_times=cloud.point_times,
             )
+
+    def _warn_bad(self, bad: list[str]) -> None:
+        where = f"{self.path.name} {self.topic}"
+        self.warnings[:] = [w for w in self.warnings if not w.startswith(f"{where}: skipped ")]
+        self.warnings.append(f"{where}: skipped {len(bad)} messages that cannot be decoded (first: {bad[0]})")
 
     def sensor_evidence(self) -> SensorEvidence | None:
         """What the first scans read say about the sensor (median over up to five scans)."""

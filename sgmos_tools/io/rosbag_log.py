@@ -83,7 +83,7 @@ class BagScanWriter:
     """Scans and poses into a ROS 1 .bag (``profile='ros1'``) or a ROS 2 sqlite bag folder ('ros2').
 
     Like :class:`~sgmos_tools.io.mcap_log.McapScanWriter`; the bag appears at ``path`` only on a clean close.
-    ``compression`` ('none', 'bz2', 'lz4') applies to ROS 1 chunks.
+    ``compression`` ('none', 'bz2', 'lz4') applies to ROS 1 chunks, ``storage`` ('sqlite3', 'mcap') to ROS 2 bags.
     """
 
     def __init__(
@@ -96,6 +96,7 @@ class BagScanWriter:
         pose_topic: str = "/pose",
         world_frame: str = "map",
         compression: str = "none",
+        storage: str = "sqlite3",
     ) -> None:
         self.path = Path(path)
         self.profile = profile
@@ -114,7 +115,7 @@ class BagScanWriter:
             from rosbags.rosbag2 import StoragePlugin
             from rosbags.rosbag2 import Writer as Writer2
 
-            self._writer = Writer2(self._tmp, version=9, storage_plugin=StoragePlugin.SQLITE3)
+            self._writer = Writer2(self._tmp, version=9, storage_plugin=StoragePlugin[storage.upper()])
         self._writer.open()
         self._conns: dict[str, Any] = {}
         self._count = 0
