@@ -82,6 +82,7 @@ def test_cli_info_and_preprocess_on_a_log(tmp_path: Path) -> None:
     info = json.loads(r.output)
     assert {t["topic"]: t["messages"] for t in info["topics"]} == {"/points": 4, "/pose": 4}
     assert info["duration_s"] == pytest.approx(0.3, abs=1e-6)
+    assert info["sensor_guess"]["beams"] == 16 and info["sensor_guess"]["preset"] == "vlp16"
     r = runner.invoke(app, ["info", str(path)])
     assert r.exit_code == 0 and "/points" in r.output and "sensor_msgs/msg/PointCloud2" in r.output
     r = runner.invoke(app, ["preprocess", str(path), "--topic", "/nope", "--out", str(tmp_path / "S"), "-q"])

@@ -353,6 +353,30 @@ def log_info(path: str | Path) -> dict[str, Any]:
     }
     if len(clouds) == 1:
         info["default_topic"] = clouds[0]
+        info["sensor_guess"] = _sensor_guess(path, kind, clouds[0])
     if backend.warnings:
         info["warnings"] = list(backend.warnings)
     return info
+
+
+def _sensor_guess(path: Path, kind: str, topic: str) -> dict[str, Any] | None:
+    """Beams, elevation range and suggested preset from the topic's first scans (for `info`)."""
+    import itertools
+
+    try:
+        src = LogSource(path, kind=kind, topic=topic)
+        for _ in itertools.islice(src, _EVIDENCE_SCANS):
+            pass
+    except InputError:
+        return None
+    ev = src.sensor_evidence()
+    if ev is None:
+        return None
+    from .sensor_guess import suggest_preset
+
+    return {
+        "beams": ev.beams,
+        "from": ev.source,
+        "elevation_deg": [round(ev.fov_down, 2), round(ev.fov_up, 2)],
+        "preset": suggest_preset(ev.beams, ev.fov_up, ev.fov_down),
+    }
