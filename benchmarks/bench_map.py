@@ -2,7 +2,10 @@
 scans. Each measurement runs in a fresh process so its peak RSS is its own.
 
     python benchmarks/bench_map.py --store /tmp/bench-map-store --frames 1000        # renders the store once
-    python benchmarks/bench_map.py --store /tmp/bench-map-store --counts 250 1000 --voxel 0.1
+    python benchmarks/bench_map.py --store /tmp/bench-map-store --counts 250 1000 --voxel 0.1 --loop 250
+
+"drive" is the simulated drive itself (the map grows as new streets come into view); "loop of 250" cycles its first
+250 scans four times (same streets again), which shows what the scan count alone does to memory.
 
 The store is rendered by the simulator (sgmos_tools.sim) at hdl64-512 and cached; a second run reuses it.
 """
@@ -59,6 +62,44 @@ def make_store(root: Path, frames: int, sensor: str, seed: int) -> None:
     )
 
 
+def make_loop_store(base: Path, root: Path, frames: int, period: int) -> None:
+    """A store whose scan i is scan i % period of ``base`` (files linked, poses repeated): the same streets driven
+    again and again, so the map stops growing while the scans go on."""
+    from sgmos_tools.store import ScanRecord, StoreWriter, open_store
+
+    src = open_store(base)
+    try:
+        if len(open_store(root)) == frames:
+            return
+    except Exception:
+        pass
+    writer = StoreWriter(root, sensor=src.sensor, params={"source": f"loop of {base}", "period": period}, force=True)
+    records = []
+    for i in range(frames):
+        j = i % period
+        for sub, ext in (
+            ("points", ".bin"),
+            ("labels", ".label"),
+            ("pixels", ".npy"),
+            ("index", ".npy"),
+            ("range", ".npy"),
+        ):
+            (root / sub).mkdir(exist_ok=True)
+            link = root / sub / f"{i:06d}{ext}"
+            if not link.exists():
+                link.symlink_to(base.resolve() / sub / f"{src.names[j]}{ext}")
+        records.append(ScanRecord(f"{i:06d}", src.num_points(j)))
+    idx = np.arange(frames) % period
+    writer.finalize(
+        records,
+        poses=src.poses[idx],
+        times=np.arange(frames) * 0.1,
+        poses_source="dataset",
+        has_labels=True,
+        has_point_times=False,
+    )
+
+
 def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: KiB
 
@@ -66,6 +107,7 @@ def peak_rss_mb() -> float:
 def run_one(store_path: Path, count: int, voxel: float, out: Path) -> dict:
     """One build-map over the first ``count`` scans, in this process."""
     from sgmos_tools.pipelines.build_map import build_map
+
     from sgmos_tools.store import open_store
 
     store = open_store(store_path)
@@ -96,6 +138,7 @@ def main() -> None:
     ap.add_argument("--voxel", type=float, default=0.1)
     ap.add_argument("--sensor", default="hdl64-512")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--loop", type=int, default=250, help="also a store cycling the first N scans (0: no)")
     ap.add_argument("--one", type=int, help=argparse.SUPPRESS)  # internal: measure one count in this process
     a = ap.parse_args()
     out = a.store.parent / f"{a.store.name}-map.pcd"
@@ -103,18 +146,28 @@ def main() -> None:
         print(json.dumps(run_one(a.store, a.one, a.voxel, out)))
         return
     make_store(a.store, max(a.frames, *a.counts), a.sensor, a.seed)
+    stores = [("drive", a.store)]
+    if a.loop:
+        loop = a.store.parent / f"{a.store.name}-loop{a.loop}"
+        make_loop_store(a.store, loop, max(a.counts), a.loop)
+        stores.append((f"loop of {a.loop}", loop))
     rows = []
-    for n in a.counts:
-        cmd = [sys.executable, __file__, "--store", str(a.store), "--voxel", str(a.voxel), "--one", str(n)]
-        res = subprocess.run(cmd, capture_output=True, text=True, check=True)
-        rows.append(json.loads(res.stdout.strip().splitlines()[-1]))
-        print(json.dumps(rows[-1]))
-    print("\n| scans | voxel (m) | scans/s | peak RSS (MB) | map points | all scans stacked would be (MB) |")
-    print("|---:|---:|---:|---:|---:|---:|")
+    for kind, path in stores:
+        for n in a.counts:
+            cmd = [sys.executable, __file__, "--store", str(path), "--voxel", str(a.voxel), "--one", str(n)]
+            res = subprocess.run(cmd, capture_output=True, text=True, check=True)
+            rows.append({"sequence": kind, **json.loads(res.stdout.strip().splitlines()[-1])})
+            print(json.dumps(rows[-1]))
+    print(
+        "\n| sequence | scans | voxel (m) | scans/s | peak RSS (MB) | RSS after imports (MB) | map voxels "
+        "| bytes per voxel | all scans stacked (MB) |"
+    )
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
+        per_voxel = (r["peak_rss_mb"] - r["rss_after_warmup_mb"]) * 2**20 / max(r["map_points"], 1)
         print(
-            f"| {r['scans']} | {r['voxel']} | {r['scans_per_s']} | {r['peak_rss_mb']} | {r['map_points']:,} | "
-            f"{r['all_scans_stacked_mb']} |"
+            f"| {r['sequence']} | {r['scans']} | {r['voxel']} | {r['scans_per_s']} | {r['peak_rss_mb']} | "
+            f"{r['rss_after_warmup_mb']} | {r['map_points']:,} | {per_voxel:.0f} | {r['all_scans_stacked_mb']} |"
         )
 
 
