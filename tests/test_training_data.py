@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from training_fixtures import TINY, make_store
+from training_fixtures import TINY, make_store, torch_one_thread  # noqa: F401 (autouse fixture)
 
 from sgmos_tools.geometry import relative_pose
 from sgmos_tools.labels import to_mos
@@ -146,7 +146,7 @@ def test_class_weights_and_loss_ignore_class_zero() -> None:
     ignored = target == 0
     noisy = logits.detach().clone()
     noisy.permute(0, 2, 3, 1)[ignored] = torch.randn(int(ignored.sum()), 3) * 10
-    assert float(loss_fn(noisy, target)) == pytest.approx(float(base), rel=1e-5)
+    assert float(loss_fn(noisy, target)) == pytest.approx(float(base.detach()), rel=1e-5)
     base.backward()
     assert logits.grad.permute(0, 2, 3, 1)[ignored].abs().max() == 0
 

@@ -6,9 +6,11 @@ ray-cast for a 16 x 128 sensor with twice as many azimuths as columns (so pixels
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from sgmos_tools.projection import project
 from sgmos_tools.sensors import Sensor
@@ -96,3 +98,15 @@ def make_store(root: Path, frames: int = 8, seed: int = 0, sensor: Sensor = TINY
         has_labels=True,
         has_point_times=False,
     )
+
+
+@pytest.fixture(autouse=True)
+def torch_one_thread() -> Iterator[None]:
+    """One torch thread per test: on a shared 2-core machine, two OpenMP threads that wait for each other spin
+    through scheduler slices and make tiny networks 10 to 20 times slower."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)

@@ -12,8 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..projection import project
+from ..projection.spherical import numpy_pixel
 from ..sensors import Sensor
+
+_pixel = numpy_pixel()
 
 FLIP_Y = np.diag([1.0, -1.0, 1.0, 1.0])
 
@@ -39,13 +41,48 @@ def transform_image(image: np.ndarray, A: np.ndarray, sensor: Sensor, extra: np.
     valid = image[0] > 0
     pts = image[1:5, valid].T.astype(np.float64)  # x, y, z, intensity
     xyz = pts[:, :3] @ A[:3, :3].T + A[:3, 3]
-    proj = project(np.concatenate([xyz, pts[:, 3:4]], axis=1).astype(np.float32), sensor)
+    index = reproject(xyz, sensor)
+    hit = index >= 0
+    src = index[hit]
+    out = np.zeros_like(image)
+    out[0] = -1.0
+    out[1:4, hit] = xyz[src].T.astype(np.float32)
+    out[0, hit] = np.linalg.norm(out[1:4, hit], axis=0)
+    out[4, hit] = pts[src, 3]
     new_extra = None
     if extra is not None:
         new_extra = np.zeros(extra.shape, dtype=extra.dtype)
-        hit = proj.index >= 0
-        new_extra[hit] = extra[valid][proj.index[hit]]
-    return proj.image, new_extra
+        new_extra[hit] = extra[valid][src]
+    return out, new_extra
+
+
+def reproject(xyz: np.ndarray, sensor: Sensor) -> np.ndarray:
+    """(H, W) index of the point that wins each pixel (nearest range), -1 when empty.
+
+    The package's one projection formula on numpy arrays: no numba here, because DataLoader workers are forked
+    from a process whose OpenMP runtime cannot be used after a fork.
+    """
+    H, W = sensor.H, sensor.W
+    r, row, col, ok = _pixel(
+        xyz[:, 0],
+        xyz[:, 1],
+        xyz[:, 2],
+        sensor.fov_up_rad,
+        sensor.fov_down_rad,
+        H,
+        W,
+        float(sensor.min_range),
+        float(sensor.max_range),
+    )
+    idx = np.flatnonzero(ok)
+    flat = row[idx].astype(np.int64) * W + col[idx].astype(np.int64)
+    order = np.lexsort((idx, r[idx], flat))  # by pixel, then nearest range, then point order
+    flat, idx = flat[order], idx[order]
+    first = np.ones(flat.size, dtype=bool)
+    first[1:] = flat[1:] != flat[:-1]
+    index = np.full(H * W, -1, dtype=np.int64)
+    index[flat[first]] = idx[first]
+    return index.reshape(H, W)
 
 
 def drop_pixels(image: np.ndarray, frac: float, rng: np.random.Generator) -> np.ndarray:
