@@ -3,6 +3,7 @@ scans. Each measurement runs in a fresh process so its peak RSS is its own.
 
     python benchmarks/bench_map.py --store /tmp/bench-map-store --frames 1000        # renders the store once
     python benchmarks/bench_map.py --store /tmp/bench-map-store --counts 250 1000 --voxel 0.1 --loop 250
+    python benchmarks/bench_map.py --store /tmp/map-scores-store --scores 20     # the README's SA/DA/AA table
 
 "drive" is the simulated drive itself (the map grows as new streets come into view); "loop of 250" cycles its first
 250 scans four times (same streets again), which shows what the scan count alone does to memory.
@@ -100,6 +101,36 @@ def make_loop_store(base: Path, root: Path, frames: int, period: int) -> None:
     )
 
 
+def scores_table(root: Path, frames: int, sensor: str, seed: int) -> None:
+    """The README's SA / DA / AA table: ground truth and geometric predictions on a short simulated sequence."""
+    from sgmos_tools.pipelines.build_map import build_map
+    from sgmos_tools.pipelines.evaluate_map import evaluate_map
+    from sgmos_tools.pipelines.segment_geometric import segment_geometric
+
+    from sgmos_tools.store import open_store
+
+    make_store(root, frames, sensor, seed)
+    store = open_store(root)
+    segment_geometric(store)  # resumes when done
+    runs = [("ground-truth", v, {}) for v in (0.0, 0.02, 0.05, 0.1)] + [
+        ("predictions", 0.0, {}),
+        ("predictions", 0.0, {"dilate": 0.3}),
+        ("predictions", 0.0, {"vote": 0.5}),
+        ("predictions", 0.1, {"vote": 0.5}),
+    ]
+    print("| labels | voxel | options | SA % | DA % (5 cm rule) | AA % | DA_nn % | ghost map points |")
+    print("|---|---|---|---:|---:|---:|---:|---:|")
+    for labels, voxel, kw in runs:
+        out = root.parent / f"{root.name}-scores.pcd"
+        build_map(store, out, labels=labels, voxel=voxel, **kw)
+        e = evaluate_map(out, store)
+        opts = " ".join(f"--{k} {v}" for k, v in kw.items())
+        print(
+            f"| {labels} | {voxel or 'raw (0)'} | {opts} | {e['SA']:.2f} | {e['DA']:.2f} | {e['AA']:.2f} | "
+            f"{e['DA_nn']:.2f} | {e['ghost_map_points']:,} |"
+        )
+
+
 def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: KiB
 
@@ -139,9 +170,13 @@ def main() -> None:
     ap.add_argument("--sensor", default="hdl64-512")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--loop", type=int, default=250, help="also a store cycling the first N scans (0: no)")
+    ap.add_argument("--scores", type=int, metavar="FRAMES", help="print the README's SA/DA/AA table instead")
     ap.add_argument("--one", type=int, help=argparse.SUPPRESS)  # internal: measure one count in this process
     a = ap.parse_args()
     out = a.store.parent / f"{a.store.name}-map.pcd"
+    if a.scores:
+        scores_table(a.store, a.scores, a.sensor, a.seed)
+        return
     if a.one:
         print(json.dumps(run_one(a.store, a.one, a.voxel, out)))
         return
