@@ -6,7 +6,7 @@ from typing import Annotated
 
 import typer
 
-from . import build_map, evaluate, evaluate_map, import_weights, info, preprocess, run, segment, simulate, train
+from . import build_map, evaluate, evaluate_map, import_weights, info, preprocess, render, run, segment, simulate, train
 
 app = typer.Typer(
     name="sgmos-tools",
@@ -28,6 +28,7 @@ DATA, MODEL, MAP = "Data", "Segmentation", "Maps"
 app.command("preprocess", rich_help_panel=DATA)(preprocess.preprocess)
 app.command("info", rich_help_panel=DATA)(info.info)
 app.command("simulate", rich_help_panel=DATA)(simulate.simulate)
+app.command("render", rich_help_panel=DATA)(render.render)
 app.command("build-map", rich_help_panel=MAP)(build_map.build_map)
 app.command("evaluate-map", rich_help_panel=MAP)(evaluate_map.evaluate_map)
 app.command("segment", rich_help_panel=MODEL)(segment.segment)
