@@ -321,3 +321,34 @@ def test_undecodable_messages_are_skipped_and_reported(tmp_path: Path) -> None:
         w._log.write_raw("/points", POINTCLOUD2, garbage, 1_700_000_001_000_000_000)
     with pytest.raises(InputError, match=r"/points message 0: cannot decode"):
         list(open_log(path2, kind="mcap"))
+
+
+def test_foxglove_pointcloud_in_mcap(tmp_path: Path) -> None:
+    """foxglove.PointCloud (protobuf) messages read like PointCloud2 (own NumericType numbering, stride padding)."""
+    from sgmos_tools.io.foxglove_cloud import SCHEMA_NAME, decode_pointcloud, encode_pointcloud
+
+    pts, _ring, sweep = spinning_cloud(8, 30)
+    pts[5, 0] = np.nan
+    keep = np.isfinite(pts).all(axis=1)
+    cols = {"x": pts[:, 0], "y": pts[:, 1], "z": pts[:, 2], "intensity": (pts[:, 3] * 255).astype(np.uint8)}
+    cols["t"] = sweep.astype(np.float64)
+    packed = pack_cloud(cols, point_step=40)
+    path = tmp_path / "fox.mcap"
+    with McapScanWriter(path) as w:
+        log = w._log
+        log.foreign_channel("/cloud", SCHEMA_NAME, "protobuf", b"", "protobuf")
+        for i in range(3):
+            ns = 1_700_000_000_000_000_000 + (2 - i) * 100_000_000  # written newest first
+            data = encode_pointcloud(packed.fields, packed.point_step, packed.data, ns, "lidar")
+            log.write_raw("/cloud", SCHEMA_NAME, data, ns)
+    msg = decode_pointcloud(encode_pointcloud(packed.fields, packed.point_step, packed.data, 5, "lidar"))
+    assert [f.datatype for f in msg.fields] == [f.datatype for f in packed.fields] and msg.width == pts.shape[0]
+    info = log_info(path)
+    assert info["default_topic"] == "/cloud" and info["topics"][0]["type"] == SCHEMA_NAME
+    src = open_log(path, kind="mcap")
+    got = list(src)
+    assert [round(g.stamp - T0, 3) for g in got] == [0.0, 0.1, 0.2]
+    for g in got:
+        np.testing.assert_array_equal(g.points[:, :3], pts[keep, :3])
+        np.testing.assert_array_equal(g.points[:, 3], cols["intensity"][keep].astype(np.float32))
+        np.testing.assert_array_equal(g.point_times, sweep[keep])

@@ -56,8 +56,13 @@ def open_backend(path: Path, kind: str) -> Any:
 def header_stamp_ns(data: bytes, encoding: str) -> int | None:
     """header.stamp of a serialised message whose first field is a std_msgs/Header, without decoding it.
 
-    ROS 1: uint32 seq, uint32 secs, uint32 nsecs; CDR: 4-byte encapsulation, int32 sec, uint32 nanosec.
+    ROS 1: uint32 seq, uint32 secs, uint32 nsecs; CDR: 4-byte encapsulation, int32 sec, uint32 nanosec;
+    foxglove.PointCloud (protobuf): its timestamp field.
     """
+    if encoding == "protobuf":
+        from .foxglove_cloud import timestamp_ns
+
+        return timestamp_ns(data)
     if len(data) < 12:
         return None
     if encoding == "ros1":
@@ -66,6 +71,13 @@ def header_stamp_ns(data: bytes, encoding: str) -> int | None:
         little = data[1] & 1
         sec, nsec = struct.unpack_from("<iI" if little else ">iI", data, 4)
     return sec * 1_000_000_000 + nsec
+
+
+def is_cloud_type(typename: str) -> bool:
+    """sensor_msgs/PointCloud2 (ROS 1 or 2 spelling) or foxglove.PointCloud."""
+    from .foxglove_cloud import SCHEMA_NAME
+
+    return normalize_type(typename) == POINTCLOUD2 or typename == SCHEMA_NAME
 
 
 def topic_table(backend: Any) -> tuple[dict[str, tuple[str, int]], tuple[int, int] | None]:
@@ -84,13 +96,15 @@ def topic_table(backend: Any) -> tuple[dict[str, tuple[str, int]], tuple[int, in
 
 
 def choose_cloud_topic(path: Path, table: dict[str, tuple[str, int]], topic: str | None) -> str:
-    clouds = {t: n for t, (typ, n) in table.items() if normalize_type(typ) == POINTCLOUD2}
+    clouds = {t: n for t, (typ, n) in table.items() if is_cloud_type(typ)}
     listing = ", ".join(f"{t} ({n} messages)" for t, n in sorted(clouds.items()))
     if topic is not None:
         if topic not in table:
             raise InputError(path, f"has no topic {topic!r}; PointCloud2 topics: {listing or 'none'}")
         if topic not in clouds:
-            raise InputError(path, f"topic {topic} is {table[topic][0]}, not sensor_msgs/PointCloud2")
+            raise InputError(
+                path, f"topic {topic} is {table[topic][0]}, not sensor_msgs/PointCloud2 (or foxglove.PointCloud)"
+            )
         return topic
     if len(clouds) == 1:
         return next(iter(clouds))
@@ -338,7 +352,7 @@ def log_info(path: str | Path) -> dict[str, Any]:
     kind = guess_kind(path)
     backend = open_backend(path, kind)
     table, trange = topic_table(backend)
-    clouds = [t for t, (typ, _) in table.items() if normalize_type(typ) == POINTCLOUD2]
+    clouds = [t for t, (typ, _) in table.items() if is_cloud_type(typ)]
     info: dict[str, Any] = {
         "kind": kind,
         "path": str(path),

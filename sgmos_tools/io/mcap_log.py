@@ -54,6 +54,14 @@ class McapLogWriter:
             )
         return self._channels[topic]
 
+    def foreign_channel(self, topic: str, schema_name: str, schema_encoding: str, schema: bytes, encoding: str) -> int:
+        """A channel of a non-ROS encoding (e.g. foxglove.PointCloud in protobuf); write with :meth:`write_raw`."""
+        if topic not in self._channels:
+            sid = self._writer.register_schema(schema_name, schema_encoding, schema)
+            self._schemas[schema_name] = sid
+            self._channels[topic] = self._writer.register_channel(topic, encoding, sid)
+        return self._channels[topic]
+
     def write_raw(self, topic: str, typename: str, data: bytes, log_time_ns: int) -> None:
         """Write already serialised bytes (tests use this for malformed messages)."""
         cid = self.channel(topic, typename)
@@ -245,6 +253,10 @@ class McapBackend:
     def decode(self, data: bytes, handle: Any) -> Any:
         schema, channel = handle
         dec = self._decoders.get(channel.id)
+        if dec is None and self.encoding(handle) == "protobuf":
+            from .foxglove_cloud import decode_pointcloud
+
+            dec = self._decoders[channel.id] = decode_pointcloud
         if dec is None:
             for fac in self._factories:
                 dec = fac.decoder_for(channel.message_encoding, schema)
@@ -256,4 +268,10 @@ class McapBackend:
         return dec(data)
 
     def encoding(self, handle: Any) -> str:
-        return "ros1" if handle[1].message_encoding == "ros1" else "cdr"
+        """'ros1', 'cdr', or 'protobuf' (foxglove.PointCloud, the one protobuf schema read)."""
+        from .foxglove_cloud import SCHEMA_NAME
+
+        schema, channel = handle
+        if channel.message_encoding == "protobuf" and schema is not None and schema.name == SCHEMA_NAME:
+            return "protobuf"
+        return "ros1" if channel.message_encoding == "ros1" else "cdr"
