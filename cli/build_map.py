@@ -102,7 +102,7 @@ def build_map(
         ("scans", f"{r.scans} ({r.scans_per_second:.1f} scans/s, {r.seconds:.1f} s)"),
         ("labels", r.labels),
         ("points used", f"{r.points_used:,} of {r.points_read:,}"),
-        ("points removed as moving", f"{r.points_moving:,}"),
+        ("points labelled moving", f"{r.points_moving:,}"),
         ("  of them by --dilate", f"{r.points_dilated:,}"),
         ("moving points spared (--movable-only)", f"{r.points_spared:,}"),
         ("map", f"{r.out} ({r.map_points:,} {'points' if r.voxel == 0 else f'voxels of {r.voxel} m'})"),

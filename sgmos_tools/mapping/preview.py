@@ -31,13 +31,15 @@ def height_colours(z: np.ndarray) -> np.ndarray:
 def render_birdseye(
     static_xyz: np.ndarray, removed_xyz: np.ndarray | None = None, *, size: int = 1600, margin: int = 8
 ) -> np.ndarray:
-    """(H, W, 3) uint8 top view, x to the right, y up; the highest static point wins a pixel, removed points on top."""
+    """(H, W, 3) uint8 top view, x to the right, y up, framing the central 99 % of the points; the highest static
+    point wins a pixel, removed points are drawn on top as red 2 x 2 dots."""
     static_xyz = np.asarray(static_xyz, dtype=np.float64).reshape(-1, 3)
     removed = np.zeros((0, 3)) if removed_xyz is None else np.asarray(removed_xyz, dtype=np.float64).reshape(-1, 3)
     both = np.concatenate([static_xyz[:, :2], removed[:, :2]])
     if both.shape[0] == 0:
         return np.full((size, size, 3), BACKGROUND_RGB, dtype=np.uint8)
-    lo, hi = both.min(axis=0), both.max(axis=0)
+    # frame the central 99 % of the points, so a few far returns do not shrink the map to a dot
+    lo, hi = np.percentile(both, 0.5, axis=0), np.percentile(both, 99.5, axis=0)
     extent = np.maximum(hi - lo, 1e-3)
     scale = (size - 2 * margin) / extent.max()
     W = int(np.ceil(extent[0] * scale)) + 2 * margin
@@ -45,18 +47,20 @@ def render_birdseye(
     img = np.empty((H, W, 3), dtype=np.uint8)
     img[:] = BACKGROUND_RGB
 
-    def pixels(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        u = np.clip(((xy[:, 0] - lo[0]) * scale).astype(np.int64) + margin, 0, W - 1)
-        v = np.clip(H - 1 - margin - ((xy[:, 1] - lo[1]) * scale).astype(np.int64), 0, H - 1)
-        return v, u
+    def pixels(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        u = ((xy[:, 0] - lo[0]) * scale).astype(np.int64) + margin
+        v = H - 1 - margin - ((xy[:, 1] - lo[1]) * scale).astype(np.int64)
+        inside = (u >= 0) & (u < W) & (v >= 0) & (v < H)
+        return v[inside], u[inside], inside
 
     if static_xyz.shape[0]:
         order = np.argsort(static_xyz[:, 2], kind="stable")  # later (higher) points overwrite lower ones
-        v, u = pixels(static_xyz[order])
-        img[v, u] = height_colours(static_xyz[order, 2])
+        v, u, inside = pixels(static_xyz[order])
+        img[v, u] = height_colours(static_xyz[order, 2])[inside]
     if removed.shape[0]:
-        v, u = pixels(removed)
-        img[v, u] = REMOVED_RGB
+        v, u, _ = pixels(removed)
+        for dv, du in ((0, 0), (0, 1), (1, 0), (1, 1)):  # 2 x 2 dots: removed points stay visible
+            img[np.minimum(v + dv, H - 1), np.minimum(u + du, W - 1)] = REMOVED_RGB
     return img
 
 
