@@ -48,7 +48,7 @@ def test_preprocess_log_into_a_store(tmp_path: Path, name: str) -> None:
     np.testing.assert_allclose(store.poses, invert(poses[0]) @ poses, atol=1e-6)
     np.testing.assert_allclose(store.times, [s.stamp for s in scans], atol=1e-6)
     assert any("duplicate" in w for w in res.warnings)
-    assert not any("beam" in w for w in res.warnings)  # a 16-beam log on the vlp16 preset fits
+    assert not any("beam" in w or "intensity" in w for w in res.warnings)  # a 16-beam 0..1 log fits vlp16
     # a second run resumes
     [again] = preprocess_input(tmp_path / name, tmp_path / "S", sensor="vlp16", poses_topic="/pose")
     assert again.skipped == 4
@@ -123,3 +123,17 @@ def test_ring_and_rows_win_over_elevations() -> None:
     ev = sensor_evidence(pts, ring=ring % 8)
     assert (ev.beams, ev.source) == (8, "ring")
     assert sensor_evidence(pts, rows=128).beams == 128
+
+
+def test_raw_intensity_scale_is_reported(tmp_path: Path) -> None:
+    """Ouster-like intensities (hundreds) against KITTI normalisation statistics give a warning, 0..1 does not."""
+    path = tmp_path / "bright.mcap"
+    scans = synthetic_scans(3, labels=False)
+    for s in scans:
+        s.points[:, 3] *= 800.0
+    with McapScanWriter(path) as w:
+        for s, p in zip(scans, moving_poses(3), strict=True):
+            w.write(s, p)
+    [res] = preprocess_input(path, tmp_path / "S", sensor="vlp16", poses_topic="/pose")
+    assert any("intensity reaches" in w for w in res.warnings)
+    np.testing.assert_array_equal(res.store.points(0)[:, 3], scans[0].points[:, 3])  # stored raw

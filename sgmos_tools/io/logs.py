@@ -152,6 +152,7 @@ class LogSource:
                 )
         self._first: Any = None
         self._evidence: list[SensorEvidence] = []
+        self._intensity_p99: list[float] = []
         self._poses: np.ndarray | None = None
         self._stamps: np.ndarray | None = None
 
@@ -276,6 +277,7 @@ class LogSource:
             if len(self._evidence) < _EVIDENCE_SCANS:
                 rows = int(msg.height) if int(msg.height) > 1 else None
                 self._evidence.append(sensor_evidence(cloud.points, ring=cloud.ring, rows=rows))
+                self._intensity_p99.append(float(np.percentile(cloud.points[:, 3], 99)))
             yield Scan(
                 name=f"{i:06d}",
                 points=cloud.points,
@@ -306,7 +308,17 @@ class LogSource:
     def check_sensor(self, sensor: Sensor) -> list[str]:
         """Warnings when the scans read so far do not fit ``sensor`` (called by preprocess after the scans)."""
         ev = self.sensor_evidence()
-        return fit_warnings(ev, sensor) if ev is not None else []
+        out = fit_warnings(ev, sensor) if ev is not None else []
+        from ..sensors import KITTI_MEANS
+
+        top = float(np.median(self._intensity_p99)) if self._intensity_p99 else 0.0
+        if top > 1.5 and tuple(sensor.means) == KITTI_MEANS:
+            out.append(
+                f"intensity reaches {top:.4g} (99th percentile) while sensor {sensor.name!r} normalises with "
+                "KITTI's statistics (intensity 0..1); the store is kept raw: give the sensor its own means/stds "
+                "(the store's manifest holds this sequence's) before using KITTI-trained weights"
+            )
+        return out
 
     def dataset_poses(self) -> np.ndarray | None:
         """With ``poses_topic``: its poses interpolated to the scan times (first scan = identity), else None."""
