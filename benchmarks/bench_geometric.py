@@ -17,7 +17,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from sgmos_tools.pipelines.preprocess import preprocess_input
 from sgmos_tools.pipelines.segment_geometric import segment_geometric
 
 from sgmos_tools.labels import MOS_MOVING, MOS_STATIC, MOVABLE_RAW, semantic_of, to_mos
@@ -25,23 +24,45 @@ from sgmos_tools.metrics import ConfusionMOS
 from sgmos_tools.store import SequenceStore
 
 GRID = {
-    "tau0": [0.15, 0.2, 0.3],
-    "window_rows": [1],
+    "grow_max_hits": [3, 1000],
+    "vote_from": [(1,), (1, 5)],
     "window_cols": [1, 2],
-    "min_free": [2, 3],
-    "grow": [False, True],
+    "free_ratio": [0.5, 0.6],
 }
 
 
-def simulated_store(work: Path, seed: int, frames: int, sensor: str, poses: str) -> SequenceStore:
-    """Simulate (once per seed) and preprocess with the given pose source."""
-    from sgmos_tools.pipelines.simulate import simulate
+def simulated_kitti(raw: Path, seed: int, frames: int, sensor: str) -> Path:
+    """Render a SemanticKITTI-layout sequence with the simulator's Python API (identity Tr: camera = LiDAR)."""
+    from sgmos_tools.io.kitti import write_bin, write_calib, write_label, write_poses, write_times
+    from sgmos_tools.sim import Simulator, build_scene
 
-    raw = work / f"sim-{seed}-{frames}"
-    if not (raw / "sequences" / "00" / "poses.txt").is_file():
-        simulate(raw, frames=frames, sensor="hdl64", seed=seed, fmt="kitti")
-    (res,) = preprocess_input(raw / "sequences" / "00", work / f"store-{seed}-{frames}-{sensor}-{poses}",
-                              sensor=sensor, poses=poses)  # fmt: skip
+    if (raw / "times.txt").is_file():
+        return raw
+    sim = Simulator(build_scene(seed=seed), sensor)
+    poses = []
+    for i in range(frames):
+        points, labels, pose = sim.render(i)
+        write_bin(raw / "velodyne" / f"{i:06d}.bin", points)
+        write_label(raw / "labels" / f"{i:06d}.label", labels)
+        poses.append(pose)
+    write_poses(raw / "poses.txt", np.asarray(poses))
+    write_calib(raw / "calib.txt", {"Tr": np.eye(4)})
+    write_times(raw / "times.txt", np.arange(frames) / sim.rate)
+    return raw
+
+
+def simulated_store(work: Path, seed: int, frames: int, sensor: str, poses: str) -> SequenceStore:
+    """Simulate (once per seed) and preprocess with the given pose source (resumes when already there)."""
+    from sgmos_tools.pipelines.preprocess import preprocess_source
+
+    from sgmos_tools.io.kitti_source import KittiSequence
+    from sgmos_tools.sensors import get_sensor
+
+    raw = simulated_kitti(work / f"sim-{seed}-{frames}-{sensor}", seed, frames, sensor)
+    out = work / f"store-{seed}-{frames}-{sensor}-{poses}"
+    # the simulator's beams are evenly spread: no KITTI HDL-64 vertical-angle correction for KISS-ICP
+    res = preprocess_source(KittiSequence(raw), out, get_sensor(sensor), poses=poses, report_drift=False,
+                            kitti_correction=False)  # fmt: skip
     return res.store
 
 

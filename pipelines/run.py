@@ -35,6 +35,7 @@ class SequenceRun:
     map_path: Path | None
     map_points: int | None
     method: str
+    resumed_scans: int = 0  # scans whose predictions an earlier run had written
     stage_seconds: dict[str, float] = field(default_factory=dict)
     extra_files: list[Path] = field(default_factory=list)  # e.g. the map's metadata
 
@@ -76,6 +77,7 @@ class RunResult:
                     "moving_points": s.moving_points,
                     "moving_fraction": s.moving_fraction,
                     "method": s.method,
+                    "resumed_scans": s.resumed_scans,
                     "predictions": str(s.predictions),
                     "map": None if s.map_path is None else str(s.map_path),
                     "map_points": s.map_points,
@@ -206,6 +208,7 @@ def run_all(
                 map_path=map_path,
                 map_points=map_points,
                 method=method,
+                resumed_scans=int(seg.skipped),
                 stage_seconds=stages,
                 extra_files=extra,
             )

@@ -1,0 +1,92 @@
+"""The geometric method on a small simulated sequence: finds the moving actors, leaves parked cars and static
+structure alone. Floors and ceilings were measured with the defaults (see README, section geometric)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from geometric_fixtures import sim_kitti_sequence
+from sgmos_tools.pipelines.preprocess import preprocess_source
+from sgmos_tools.pipelines.segment_geometric import segment_geometric
+
+from sgmos_tools.io.kitti_source import KittiSequence
+from sgmos_tools.io.predictions import read_prediction
+from sgmos_tools.labels import MOS_MOVING, MOS_STATIC, MOVABLE_RAW, semantic_of, to_mos
+from sgmos_tools.metrics import ConfusionMOS
+from sgmos_tools.sensors import get_sensor
+
+SEED, FRAMES = 2, 24  # seed 7 is held apart for the README's report; 0-1 were used for tuning
+IOU_FLOOR = 0.70
+FP_PARKED_CEILING = 0.01
+FP_STRUCTURE_CEILING = 0.003
+
+
+@pytest.fixture(scope="module")
+def sim_store(tmp_path_factory: pytest.TempPathFactory):
+    root = tmp_path_factory.mktemp("geo-sim")
+    seq = sim_kitti_sequence(root / "seq", seed=SEED, frames=FRAMES)
+    res = preprocess_source(
+        KittiSequence(seq), root / "store", get_sensor("hdl64-512"), poses="dataset", report_drift=False
+    )
+    return res.store
+
+
+@pytest.fixture(scope="module")
+def predicted(sim_store, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("geo-pred")
+    res = segment_geometric(sim_store, out)
+    assert res.scans == FRAMES and res.skipped == 0
+    return out
+
+
+def _scan(store, pred: Path, i: int):
+    raw = store.labels(i)
+    p = read_prediction(pred, store.names[i], expected=store.num_points(i))
+    return raw, to_mos(raw), to_mos(p), semantic_of(raw)
+
+
+def test_moving_iou_above_floor(sim_store, predicted):
+    conf = ConfusionMOS()
+    for i in range(len(sim_store)):
+        raw, _, _, _ = _scan(sim_store, predicted, i)
+        conf.add(read_prediction(predicted, sim_store.names[i]), raw)
+    assert conf.as_dict()["gt_moving"] > 10_000  # the sequence really has moving actors
+    assert conf.iou_moving >= IOU_FLOOR
+
+
+def test_parked_cars_and_structure_stay_static(sim_store, predicted):
+    movable = np.array(sorted(MOVABLE_RAW))
+    fp = {"car": [0, 0], "structure": [0, 0]}
+    for i in range(len(sim_store)):
+        _, gt, pred, sem = _scan(sim_store, predicted, i)
+        static = gt == MOS_STATIC
+        for key, m in (("car", static & (sem == 10)), ("structure", static & ~np.isin(sem, movable))):
+            fp[key][0] += int(np.count_nonzero(pred[m] == MOS_MOVING))
+            fp[key][1] += int(np.count_nonzero(m))
+    assert fp["car"][1] > 10_000 and fp["structure"][1] > 100_000
+    assert fp["car"][0] / fp["car"][1] <= FP_PARKED_CEILING
+    assert fp["structure"][0] / fp["structure"][1] <= FP_STRUCTURE_CEILING
+
+
+def test_most_moving_actors_are_found(sim_store, predicted):
+    """Per actor and scan where it shows at least 30 points, at least half of its points are labelled moving."""
+    found = total = 0
+    for i in range(len(sim_store)):
+        raw, gt, pred, _ = _scan(sim_store, predicted, i)
+        inst = raw >> 16
+        for k in np.unique(inst[gt == 2]):
+            m = (inst == k) & (gt == 2)
+            if m.sum() >= 30:
+                total += 1
+                found += int(np.mean(pred[m] == MOS_MOVING) >= 0.5)
+    assert total > 50
+    assert found / total >= 0.8
+
+
+def test_probabilities_agree_with_classes(sim_store, predicted):
+    for i in (0, len(sim_store) // 2, len(sim_store) - 1):
+        _, _, pred, _ = _scan(sim_store, predicted, i)
+        prob = np.load(predicted / f"{sim_store.names[i]}.prob.npy").astype(np.float32)
+        assert prob[pred == MOS_MOVING].mean() > 0.5 > prob[pred == MOS_STATIC].mean()

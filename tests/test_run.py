@@ -1,0 +1,79 @@
+"""`sgmos-tools run`: a simulated KITTI folder or MCAP log to predictions and a map, with no other step."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from geometric_fixtures import sim_kitti_sequence
+from sgmos_tools.cli.main import app
+from typer.testing import CliRunner
+
+from sgmos_tools.io.predictions import read_prediction
+from sgmos_tools.mapping.cloud_io import read_cloud
+from sgmos_tools.store import open_store
+
+runner = CliRunner()
+FRAMES = 16
+
+
+@pytest.fixture(scope="module")
+def sim_seq(tmp_path_factory: pytest.TempPathFactory):
+    return sim_kitti_sequence(tmp_path_factory.mktemp("run") / "seq", seed=3, frames=FRAMES)
+
+
+def _run(args: list[str]) -> dict:
+    r = runner.invoke(app, ["run", *args, "--json"])
+    assert r.exit_code == 0, r.output
+    return json.loads(r.output)
+
+
+def test_run_kitti_folder_to_predictions_and_map(sim_seq, tmp_path):
+    out = tmp_path / "out"
+    rep = _run([str(sim_seq), "--out", str(out), "--sensor", "hdl64-512", "--poses", "dataset"])
+    (seq,) = rep["sequences"]
+    assert seq["scans"] == FRAMES and seq["method"] == "geometric" and seq["resumed_scans"] == 0
+    assert 0.0 < seq["moving_fraction"] < 0.5
+    store = open_store(out / "store")
+    moving = 0
+    for i, name in enumerate(store.names):
+        pred = read_prediction(store.predictions_dir, name, expected=store.num_points(i))
+        moving += int(np.count_nonzero(pred == 251))
+    assert moving == seq["moving_points"] > 0
+    xyz, _ = read_cloud(out / "map.ply")
+    assert xyz.shape[0] == seq["map_points"] > 1000
+    assert str(out / "map.ply") in rep["files"]
+    assert set(rep["stage_seconds"]) == {"preprocess", "segment", "build-map"}
+
+    again = _run([str(sim_seq), "--out", str(out), "--sensor", "hdl64-512", "--poses", "dataset"])
+    assert again["sequences"][0]["resumed_scans"] == FRAMES
+    assert again["sequences"][0]["moving_points"] == seq["moving_points"]
+
+
+def test_run_from_a_simulated_mcap_log(sim_seq, tmp_path):
+    """A log straight from the sensor: poses from KISS-ICP, labels carried in the PointCloud2 'label' field."""
+    from sgmos_tools.io.kitti import read_bin, read_label
+    from sgmos_tools.io.mcap_log import McapScanWriter
+    from sgmos_tools.io.source import Scan
+
+    log = tmp_path / "sim.mcap"
+    with McapScanWriter(log) as w:
+        for i in range(FRAMES):
+            name = f"{i:06d}"
+            pts = read_bin(sim_seq / "velodyne" / f"{name}.bin")
+            labels = read_label(sim_seq / "labels" / f"{name}.label")
+            w.write(Scan(name, pts, stamp=100.0 + 0.1 * i, labels=labels))
+    out = tmp_path / "out"
+    rep = _run([str(log), "--out", str(out), "--sensor", "hdl64-512"])
+    (seq,) = rep["sequences"]
+    assert seq["scans"] == FRAMES and seq["moving_points"] > 0
+    store = open_store(out / "store")
+    assert store.has_labels and store.manifest["poses_source"] == "kiss-icp"
+    assert (out / "map.ply").is_file()
+
+
+def test_run_reports_bad_input_in_one_line(tmp_path):
+    r = runner.invoke(app, ["run", str(tmp_path / "missing.mcap"), "--out", str(tmp_path / "o")])
+    assert r.exit_code == 2
+    assert "not found" in r.output and "Traceback" not in r.output
