@@ -29,6 +29,14 @@ class ImportResult:
     sensor: str
 
 
+def _numpy_scalar_globals() -> list[Any]:
+    """numpy scalars and dtypes, which training scripts leave in their saved 'info' dicts: plain numbers, no code."""
+    import numpy as np
+
+    core = getattr(np, "_core", None) or np.core
+    return [core.multiarray.scalar, np.dtype, *(type(np.dtype(t)) for t in ("f4", "f8", "i4", "i8", "?"))]
+
+
 def read_state_dict(path: str | Path) -> dict[str, Any]:
     """The tensors of a SalsaNext weights file: {'state_dict': ...} or a bare state_dict, 'module.' stripped."""
     import torch
@@ -36,10 +44,13 @@ def read_state_dict(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(path, "weights file not found")
+    from sgmos_tools.models.checkpoint import refusal
+
     try:
-        obj = torch.load(path, map_location="cpu", weights_only=True)
-    except pickle.UnpicklingError:
-        raise CheckpointError(path, "refused: the file holds objects that would run code when loaded") from None
+        with torch.serialization.safe_globals(_numpy_scalar_globals()):
+            obj = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as e:
+        raise CheckpointError(path, refusal(e)) from None
     except Exception as e:  # damaged or foreign files raise many types
         raise CheckpointError(path, f"not a readable torch file ({type(e).__name__})") from None
     if isinstance(obj, dict) and isinstance(obj.get("state_dict"), dict):

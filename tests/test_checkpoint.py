@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import pickle
 
+import numpy as np
 import pytest
 import torch
 from sgmos_tools.cli.main import app
@@ -79,7 +80,6 @@ def test_frozen_semantic_stays_in_eval_mode():
     assert model.semantic.training and all(p.requires_grad for p in model.semantic.parameters())
 
 
-@pytest.mark.filterwarnings("ignore:Detected pickle protocol")
 @pytest.mark.parametrize("how", ["torch-zip", "plain-pickle"])
 def test_malicious_pickle_refused_and_not_run(tmp_path, how):
     marker = tmp_path / "code-ran"
@@ -88,10 +88,11 @@ def test_malicious_pickle_refused_and_not_run(tmp_path, how):
     if how == "torch-zip":
         torch.save(payload, path)
     else:
-        path.write_bytes(pickle.dumps(payload))
+        # the legacy (non-zip) torch layout is a raw pickle; no tensors, so the code object is what gets refused
+        path.write_bytes(pickle.dumps({"format": "sgmos-checkpoint", "provenance": Evil(str(marker))}, protocol=2))
     with pytest.raises(CheckpointError, match="refused") as err:
         load_checkpoint(path)
-    assert str(path) in str(err.value)
+    assert str(path) in str(err.value) and "mkdir" in str(err.value)  # names what it would have imported
     assert not marker.exists()
     with pytest.raises(CheckpointError, match="refused"):
         import_weights(path, tmp_path / "out.pt")
@@ -130,7 +131,8 @@ def published_file(path, *, width=4, n_classes=20, drop=None):
     torch.manual_seed(3)
     net = SalsaNext(5, n_classes, width=width)
     sd = {f"module.{k}": v for k, v in net.state_dict().items() if k != drop}
-    torch.save({"epoch": 150, "state_dict": sd, "optimizer": {"state": {}, "param_groups": []}, "info": {}}, path)
+    info = {"best_val_iou": np.float64(0.59), "train_update": np.int64(10)}  # numpy numbers, as training scripts leave
+    torch.save({"epoch": 150, "state_dict": sd, "optimizer": {"state": {}, "param_groups": []}, "info": info}, path)
     return net
 
 

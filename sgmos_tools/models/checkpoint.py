@@ -10,6 +10,7 @@ import hashlib
 import io
 import json
 import pickle
+import re
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +30,13 @@ REQUIRED = ("format", "version", "config", "sensor", "normalisation", "classes",
 def _plain(value: Any) -> Any:
     """JSON-safe copy (paths, numpy scalars -> str/float): provenance must load under weights_only."""
     return json.loads(json.dumps(value, default=str))
+
+
+def refusal(error: Exception) -> str:
+    """The one-line reason a weights-only load refused a file (the global it would have had to import)."""
+    found = re.search(r"nsupported (?:global: )?GLOBAL ([\w.]+)", str(error))
+    what = f"it needs {found.group(1)}" if found else "not plain weights"
+    return f"refused: the file holds objects that could run code when loaded ({what})"
 
 
 def checkpoint_dict(model: SGMOS, *, provenance: dict[str, Any]) -> dict[str, Any]:
@@ -62,10 +70,7 @@ def read_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> dic
     try:
         ckpt = torch.load(path, map_location=device, weights_only=True)
     except pickle.UnpicklingError as e:
-        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        raise CheckpointError(
-            path, f"refused: the file holds objects that would run code when loaded ({first[:160]})"
-        ) from None
+        raise CheckpointError(path, refusal(e)) from None
     except Exception as e:  # torch raises RuntimeError, EOFError, ... for damaged files
         raise CheckpointError(path, f"not a readable checkpoint ({type(e).__name__}: {str(e)[:160]})") from None
     if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
