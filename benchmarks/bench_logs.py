@@ -9,6 +9,7 @@ still runs for its drift report) gives the end-to-end rate. Logs are deleted aft
 
     python benchmarks/bench_logs.py                          # 0.5 GB and 2 GB MCAP logs
     python benchmarks/bench_logs.py --sizes 0.5,2 --formats mcap,ros1-bag,ros2-bag
+    python benchmarks/bench_logs.py --compression zstd       # MCAP chunks compressed (sizes are point data)
 """
 
 from __future__ import annotations
@@ -39,8 +40,8 @@ def base_scan() -> np.ndarray:
     return rng.normal(scale=10.0, size=(124_668, 4)).astype(np.float32)
 
 
-def write_log(path: Path, fmt: str, gigabytes: float) -> tuple[int, float]:
-    """Write scans until the log holds ``gigabytes``; returns (scans, seconds)."""
+def write_log(path: Path, fmt: str, gigabytes: float, compression: str = "none") -> tuple[int, float]:
+    """Write scans until they hold ``gigabytes`` of point data; returns (scans, seconds)."""
     from sgmos_tools.io.mcap_log import McapScanWriter
     from sgmos_tools.io.pointcloud2 import pack_cloud, scan_columns
     from sgmos_tools.io.rosbag_log import BagScanWriter
@@ -52,7 +53,7 @@ def write_log(path: Path, fmt: str, gigabytes: float) -> tuple[int, float]:
     n = int(np.ceil(gigabytes * 1e9 / per_scan))
     rng = np.random.default_rng(0)
     if fmt == "mcap":
-        w = McapScanWriter(path, compression="none")
+        w = McapScanWriter(path, compression=compression)
     else:
         w = BagScanWriter(path, profile="ros1" if fmt == "ros1-bag" else "ros2")
     t = time.perf_counter()
@@ -105,6 +106,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", default="0.5,2", help="log sizes in GB, comma-separated")
     ap.add_argument("--formats", default="mcap", help="mcap, ros1-bag, ros2-bag (comma-separated)")
+    ap.add_argument("--compression", default="none", help="MCAP chunk compression: none, zstd or lz4")
     ap.add_argument("--preprocess-scans", type=int, default=60, help="scans for the end-to-end preprocess rate")
     ap.add_argument("--tmp", default=tempfile.gettempdir())
     ap.add_argument("--child", nargs="+", help=argparse.SUPPRESS)
@@ -119,11 +121,11 @@ def main() -> None:
             for gb in (float(s) for s in a.sizes.split(",")):
                 suffix = {"mcap": ".mcap", "ros1-bag": ".bag", "ros2-bag": ""}[fmt]
                 path = work / f"log_{gb:g}gb{suffix}"
-                _n, wsec = write_log(path, fmt, gb)
+                _n, wsec = write_log(path, fmt, gb, a.compression)
                 size = log_size(path)
                 r = run_child("--child", "read", str(path))
                 row = {
-                    "format": fmt,
+                    "format": fmt if fmt != "mcap" or a.compression == "none" else f"mcap-{a.compression}",
                     "log_gb": round(size / 1e9, 2),
                     "scans": r["scans"],
                     "write_s": round(wsec, 1),
