@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from geometric_fixtures import sim_kitti_sequence
+from geometric_fixtures import sim_sequence
 from sgmos_tools.pipelines.preprocess import preprocess_source
 from sgmos_tools.pipelines.segment_geometric import segment_geometric
 
@@ -26,7 +26,7 @@ FP_STRUCTURE_CEILING = 0.003
 @pytest.fixture(scope="module")
 def sim_store(tmp_path_factory: pytest.TempPathFactory):
     root = tmp_path_factory.mktemp("geo-sim")
-    seq = sim_kitti_sequence(root / "seq", seed=SEED, frames=FRAMES)
+    seq = sim_sequence(root / "sim", seed=SEED, frames=FRAMES)
     res = preprocess_source(
         KittiSequence(seq), root / "store", get_sensor("hdl64-512"), poses="dataset", report_drift=False
     )

@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from geometric_fixtures import sim_kitti_sequence
+from geometric_fixtures import sim_sequence
 from sgmos_tools.cli.main import app
 from typer.testing import CliRunner
 
@@ -20,7 +20,7 @@ FRAMES = 16
 
 @pytest.fixture(scope="module")
 def sim_seq(tmp_path_factory: pytest.TempPathFactory):
-    return sim_kitti_sequence(tmp_path_factory.mktemp("run") / "seq", seed=3, frames=FRAMES)
+    return sim_sequence(tmp_path_factory.mktemp("run") / "sim", seed=3, frames=FRAMES, fmt="both")
 
 
 def _run(args: list[str]) -> dict:
@@ -52,25 +52,16 @@ def test_run_kitti_folder_to_predictions_and_map(sim_seq, tmp_path):
 
 
 def test_run_from_a_simulated_mcap_log(sim_seq, tmp_path):
-    """A log straight from the sensor: poses from KISS-ICP, labels carried in the PointCloud2 'label' field."""
-    from sgmos_tools.io.kitti import read_bin, read_label
-    from sgmos_tools.io.mcap_log import McapScanWriter
-    from sgmos_tools.io.source import Scan
-
-    log = tmp_path / "sim.mcap"
-    with McapScanWriter(log) as w:
-        for i in range(FRAMES):
-            name = f"{i:06d}"
-            pts = read_bin(sim_seq / "velodyne" / f"{name}.bin")
-            labels = read_label(sim_seq / "labels" / f"{name}.label")
-            w.write(Scan(name, pts, stamp=100.0 + 0.1 * i, labels=labels))
+    """The simulator's MCAP log, as straight from a sensor: poses from KISS-ICP, labels from the 'label' field."""
+    log = sim_seq.parents[1] / "sim.mcap"
     out = tmp_path / "out"
     rep = _run([str(log), "--out", str(out), "--sensor", "hdl64-512"])
     (seq,) = rep["sequences"]
     assert seq["scans"] == FRAMES and seq["moving_points"] > 0
     store = open_store(out / "store")
     assert store.has_labels and store.manifest["poses_source"] == "kiss-icp"
-    assert (out / "map.ply").is_file()
+    xyz, _ = read_cloud(out / "map.ply")
+    assert xyz.shape[0] == seq["map_points"] > 1000
 
 
 def test_run_reports_bad_input_in_one_line(tmp_path):
