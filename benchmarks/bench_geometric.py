@@ -23,32 +23,22 @@ from sgmos_tools.labels import MOS_MOVING, MOS_STATIC, MOVABLE_RAW, semantic_of,
 from sgmos_tools.metrics import ConfusionMOS
 from sgmos_tools.store import SequenceStore
 
-GRID = {
-    "grow_max_hits": [3, 1000],
-    "vote_from": [(1,), (1, 5)],
-    "window_cols": [1, 2],
-    "free_ratio": [0.5, 0.6],
-}
+# the tuning grid (seeds 0-1): each setting overrides the defaults
+GRID = [
+    {"grow_max_hits": 3, "vote_from": (1, 5)},
+    {"grow_max_hits": 10, "vote_from": (1, 5)},
+    {"grow_max_hits": 1000, "vote_from": (1, 5)},
+    {"grow_max_hits": 1000, "vote_from": (1, 5), "window_cols": 2},
+    {"grow_max_hits": 1000, "vote_from": (1, 3)},
+    {"grow_max_hits": 1000, "vote_from": (1, 5, 10)},
+]
 
 
 def simulated_kitti(raw: Path, seed: int, frames: int, sensor: str) -> Path:
-    """Render a SemanticKITTI-layout sequence with the simulator's Python API (identity Tr: camera = LiDAR)."""
-    from sgmos_tools.io.kitti import write_bin, write_calib, write_label, write_poses, write_times
-    from sgmos_tools.sim import Simulator, build_scene
+    """The simulator's SemanticKITTI-layout sequence (written once; resumes and checks its parameters)."""
+    from sgmos_tools.sim.writer import make_sequence
 
-    if (raw / "times.txt").is_file():
-        return raw
-    sim = Simulator(build_scene(seed=seed), sensor)
-    poses = []
-    for i in range(frames):
-        points, labels, pose = sim.render(i)
-        write_bin(raw / "velodyne" / f"{i:06d}.bin", points)
-        write_label(raw / "labels" / f"{i:06d}.label", labels)
-        poses.append(pose)
-    write_poses(raw / "poses.txt", np.asarray(poses))
-    write_calib(raw / "calib.txt", {"Tr": np.eye(4)})
-    write_times(raw / "times.txt", np.arange(frames) / sim.rate)
-    return raw
+    return make_sequence(raw, frames=frames, sensor=sensor, seed=seed)
 
 
 def simulated_store(work: Path, seed: int, frames: int, sensor: str, poses: str) -> SequenceStore:
@@ -113,11 +103,7 @@ def main() -> None:
     ap.add_argument("--map", action="store_true", help="Also build the map and score SA/DA/AA.")
     ap.add_argument("--work", type=Path, default=Path("/tmp/sgmos-bench-geometric"))
     args = ap.parse_args()
-    settings = (
-        [dict(zip(GRID, v, strict=True)) for v in itertools.product(*GRID.values())]
-        if args.grid
-        else [json.loads(args.set)]
-    )
+    settings = GRID if args.grid else [json.loads(args.set)]
     rows = []
     for seed, poses in itertools.product(args.seeds, args.poses):
         store = simulated_store(args.work, seed, args.frames, args.sensor, poses)

@@ -35,6 +35,10 @@ def run(
     frames: Annotated[str | None, typer.Option(help="Only scans A:B (Python slice of the scan list).")] = None,
     voxel: Annotated[float, typer.Option(help="Map voxel size in metres (0: raw resolution).")] = 0.1,
     no_map: Annotated[bool, typer.Option("--no-map", help="Stop after the predictions.")] = False,
+    geo: Annotated[
+        list[str] | None,
+        typer.Option("--geo", help="Geometric-method parameter KEY=VALUE (repeatable), e.g. --geo near=15."),
+    ] = None,
     device: DeviceOpt = "auto",
     workers: Annotated[int, typer.Option(help="Projection threads.")] = 1,
     force: ForceOpt = False,
@@ -50,6 +54,8 @@ def run(
     """
     from sgmos_tools.pipelines.progress import RichProgress
     from sgmos_tools.pipelines.run import run_all
+
+    from sgmos_tools.detect import parse_overrides
 
     console = stderr_console()
     result = run_all(
@@ -68,6 +74,7 @@ def run(
         device=device,
         force=force,
         progress=RichProgress(console, disable=quiet or json_out),
+        geometric=parse_overrides(geo),
     )
     if json_out:
         typer.echo(json.dumps(result.as_dict(), indent=1))

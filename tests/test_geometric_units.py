@@ -127,3 +127,14 @@ def test_neighbours_past_future_and_sparse_far():
     p = GeometricParams(near=2, far=10, far_step=5)
     assert neighbours(20, 100, p) == [10, 15, 18, 19, 21, 22, 25, 30]
     assert neighbours(0, 4, p) == [1, 2]
+
+
+def test_command_line_overrides_are_typed_and_checked():
+    from sgmos_tools.detect import parse_overrides
+
+    d = parse_overrides(["near=15", "vote_from=1,5", "grow=false", "tau0=0.3"])
+    assert d == {"near": 15, "vote_from": (1, 5), "grow": False, "tau0": 0.3}
+    assert GeometricParams.from_kwargs(**d).vote_from == (1, 5)
+    for bad in (["nearr=3"], ["near"], ["near=x"], ["grow=maybe"]):
+        with pytest.raises(ConfigError):
+            parse_overrides(bad)

@@ -88,3 +88,32 @@ def neighbour_offsets(p: GeometricParams) -> list[int]:
 def neighbours(t: int, n: int, p: GeometricParams) -> list[int]:
     """Scan indices (past and future, inside the sequence) used as evidence for scan ``t`` of ``n``."""
     return [t + k for k in neighbour_offsets(p) if 0 <= t + k < n]
+
+
+def parse_overrides(items: list[str] | None) -> dict[str, Any]:
+    """'key=value' strings (command line) -> typed overrides of GeometricParams; unknown keys and bad values raise
+    ConfigError. Tuples take comma-separated integers (vote_from=1,5); booleans true/false."""
+    fields = {f.name: f for f in dataclasses.fields(GeometricParams)}
+    out: dict[str, Any] = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        key = key.strip().replace("-", "_")
+        if not sep or not key:
+            raise ConfigError(f"geometric parameter {item!r} must look like key=value")
+        if key not in fields:
+            raise ConfigError(f"unknown geometric parameter {key!r}; known: {', '.join(sorted(fields))}")
+        default = getattr(GeometricParams, key)
+        try:
+            if isinstance(default, bool):
+                if value.lower() not in {"true", "false", "1", "0", "yes", "no"}:
+                    raise ValueError(value)
+                out[key] = value.lower() in {"true", "1", "yes"}
+            elif isinstance(default, int):
+                out[key] = int(value)
+            elif isinstance(default, float):
+                out[key] = float(value)
+            else:
+                out[key] = tuple(int(v) for v in value.split(",") if v.strip())
+        except ValueError:
+            raise ConfigError(f"geometric parameter {key}: cannot read {value!r}") from None
+    return out
