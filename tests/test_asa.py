@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 from asa_fixtures import CAR, GROUND, WALL, pose, ray_cast
+from network_fixtures import one_torch_thread  # noqa: F401 (autouse)
 
 from sgmos_tools import get_sensor, project
 from sgmos_tools.geometry import relative_pose

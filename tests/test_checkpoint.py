@@ -8,6 +8,7 @@ import pickle
 import numpy as np
 import pytest
 import torch
+from network_fixtures import one_torch_thread  # noqa: F401 (autouse)
 from sgmos_tools.cli.main import app
 from sgmos_tools.pipelines.import_weights import import_weights
 from typer.testing import CliRunner

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 import torch
+from network_fixtures import one_torch_thread  # noqa: F401 (autouse)
 
 from sgmos_tools.models.knn import gaussian_window, knn_vote
 

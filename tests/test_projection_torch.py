@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from network_fixtures import one_torch_thread  # noqa: F401 (autouse)
 
 from sgmos_tools import get_sensor, project
 from sgmos_tools.io.kitti import read_bin

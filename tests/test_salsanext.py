@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 import torch
+from network_fixtures import one_torch_thread  # noqa: F401 (autouse)
 from torch import nn
 
 from sgmos_tools import get_sensor
