@@ -13,6 +13,7 @@ import numpy as np
 
 from ..geometry import invert
 from ..sensors import Sensor, get_sensor
+from .kernels import make_rays, make_rays_sweep, sensor_model
 from .materials import MOVING_TWIN
 from .meshes import Mesh, concat
 from .scene import Scene
@@ -126,47 +127,66 @@ class Simulator:
         f = self.render_frame(i)
         return f.points, f.labels, f.pose
 
-    def _dynamic(self, t: float, centre: np.ndarray) -> tuple[Mesh, np.ndarray]:
-        """Actors near ``centre`` posed at time t, and the raw label of each of their triangles."""
+    def _dynamic(self, t: float, pose: np.ndarray) -> tuple[Mesh, np.ndarray, np.ndarray]:
+        """Actors within reach of the sensor at ``pose``, posed at time t: (mesh, raw label per triangle,
+        (W,) bool columns whose rays may hit one of them)."""
         parts, labels = [], []
+        W = self.sensor.W
+        columns = np.zeros(W, dtype=bool)
         h = MOVING_WINDOW / 2.0
         times = np.asarray([t - h, t, t + h])
+        R, o = pose[:3, :3], pose[:3, 3]
         for a in self.scene.actors:
             xy, heading = a.trajectory.xy_heading(times)
-            if np.hypot(xy[1, 0] - centre[0], xy[1, 1] - centre[1]) > self._reach:
+            d = np.hypot(xy[1, 0] - o[0], xy[1, 1] - o[1])
+            if d > self._reach:
                 continue
             T = poses_from(xy[1:2], heading[1:2], a.trajectory.z)[0]
             parts.append(a.shape.transformed(T))
             moving = np.hypot(*(xy[2] - xy[0])) > MOVING_MIN_DISPLACEMENT
             semantic = MOVING_TWIN[a.semantic] if moving else a.semantic
             labels.append(np.full(a.shape.n_triangles, (a.instance << 16) | semantic, dtype=np.uint32))
+            # the columns the actor's bounding cylinder covers, seen from the sensor (with a margin)
+            radius = a.radius + 0.3
+            if d <= radius + 0.5:
+                columns[:] = True
+                continue
+            rel = R.T @ np.array([xy[1, 0] - o[0], xy[1, 1] - o[1], 0.0])
+            yaw = np.arctan2(rel[1], rel[0])
+            half = np.arcsin(min(1.0, radius / np.hypot(rel[0], rel[1]))) + 0.02
+            c0 = int(np.floor(0.5 * (1.0 - (yaw + half) / np.pi) * W)) - 1
+            c1 = int(np.ceil(0.5 * (1.0 - (yaw - half) / np.pi) * W)) + 1
+            columns[np.arange(c0, c1 + 1) % W] = True
         mesh = concat(parts)
-        return mesh, (np.concatenate(labels) if labels else np.zeros(0, dtype=np.uint32))
+        return mesh, (np.concatenate(labels) if labels else np.zeros(0, dtype=np.uint32)), columns
 
-    def _cast(self, origins: np.ndarray, dirs: np.ndarray, t_actor: float, centre: np.ndarray):
+    def _cast(self, rays: np.ndarray, t_actor: float, pose: np.ndarray, col0: int = 0):
+        """Cast float32 rays (n, 6) of consecutive columns starting at ``col0`` into the static world and the
+        actors at time ``t_actor``; (t_hit, labels, albedo, normals) of the first hit of each."""
         import open3d as o3d
 
-        rays = np.empty((dirs.shape[0], 6), dtype=np.float32)
-        rays[:, :3] = origins
-        rays[:, 3:] = dirs
-        rays_t = o3d.core.Tensor(rays)
-        hit = self._static.cast_rays(rays_t)
+        hit = self._static.cast_rays(o3d.core.Tensor(rays))
         t_hit = hit["t_hit"].numpy()
         prim = hit["primitive_ids"].numpy()
         normal = hit["primitive_normals"].numpy()
         prim = np.where(np.isfinite(t_hit), prim, 0)
         labels = self._static_labels[prim]
         albedo = self.scene.static.albedo[prim]
-        mesh, dyn_labels = self._dynamic(t_actor, centre)
+        mesh, dyn_labels, columns = self._dynamic(t_actor, pose)
         if mesh.n_triangles:
-            dhit = _raycasting_scene(mesh).cast_rays(rays_t)
-            dt_hit = dhit["t_hit"].numpy()
-            closer = dt_hit < t_hit
-            dprim = dhit["primitive_ids"].numpy()[closer]
-            t_hit = np.where(closer, dt_hit, t_hit)
-            normal[closer] = dhit["primitive_normals"].numpy()[closer]
-            labels[closer] = dyn_labels[dprim]
-            albedo[closer] = mesh.albedo[dprim]
+            H = self.sensor.H
+            n_cols = rays.shape[0] // H
+            sel = np.nonzero(np.repeat(columns[col0 : col0 + n_cols], H))[0]
+            if sel.size:
+                dhit = _raycasting_scene(mesh).cast_rays(o3d.core.Tensor(rays[sel]))
+                dt_hit = dhit["t_hit"].numpy()
+                closer = dt_hit < t_hit[sel]
+                idx = sel[closer]
+                dprim = dhit["primitive_ids"].numpy()[closer]
+                t_hit[idx] = dt_hit[closer]
+                normal[idx] = dhit["primitive_normals"].numpy()[closer]
+                labels[idx] = dyn_labels[dprim]
+                albedo[idx] = mesh.albedo[dprim]
         return t_hit, labels, albedo, normal
 
     def render_frame(self, i: int) -> Frame:
@@ -175,17 +195,17 @@ class Simulator:
         H, W = self.sensor.H, self.sensor.W
         local = self.directions
         n_rays = local.shape[0]
+        rays = np.empty((n_rays, 6), dtype=np.float32)
+        world = self.scene.ego_pose(stamp)
         if not self.sweep_motion:
-            T = self.scene.ego_pose(stamp)
-            dirs = _rotate(local, T[:3, :3])
-            t_hit, labels, albedo, normal = self._cast(T[:3, 3], dirs, stamp, T[:3, 3])
+            make_rays(local, world[:3, :3], world[:3, 3], rays)
+            t_hit, labels, albedo, normal = self._cast(rays, stamp, world)
             ray_time = None
         else:
             period = 1.0 / self.rate
             col_time = ((np.arange(W) + 0.5) / W - 0.5) * period
             Ts = self.scene.ego_pose(stamp + col_time)  # (W, 4, 4)
-            dirs = np.einsum("chk,cjk->chj", local.reshape(W, H, 3), Ts[:, :3, :3]).reshape(n_rays, 3)
-            origins = np.repeat(Ts[:, :3, 3], H, axis=0)
+            make_rays_sweep(local, np.ascontiguousarray(Ts[:, :3, :3]), np.ascontiguousarray(Ts[:, :3, 3]), H, rays)
             t_hit = np.empty(n_rays, dtype=np.float32)
             labels = np.empty(n_rays, dtype=np.uint32)
             albedo = np.empty(n_rays, dtype=np.float32)
@@ -194,50 +214,39 @@ class Simulator:
             for k in range(self.slices):
                 cols = slice(k * per, (k + 1) * per)
                 rs = slice(k * per * H, (k + 1) * per * H)
-                t_mid = stamp + float(col_time[cols].mean())
+                mid = k * per + per // 2
                 t_hit[rs], labels[rs], albedo[rs], normal[rs] = self._cast(
-                    origins[rs], dirs[rs], t_mid, Ts[k * per, :3, 3]
+                    rays[rs], stamp + float(col_time[cols].mean()), Ts[mid], k * per
                 )
             ray_time = np.repeat(col_time, H)
-        return self._finish(i, stamp, t_hit, labels, albedo, normal, dirs, ray_time)
+        return self._finish(i, stamp, world, t_hit, labels, albedo, normal, rays, ray_time)
 
-    def _finish(self, i, stamp, t_hit, labels, albedo, normal, dirs, ray_time) -> Frame:
+    def _finish(self, i, stamp, world, t_hit, labels, albedo, normal, rays, ray_time) -> Frame:
         nz = self.noise
         rng = np.random.default_rng([self.scene.seed, int(i), 7])
         n_rays = t_hit.shape[0]
-        hit = np.isfinite(t_hit) & (t_hit <= self.sensor.max_range)
-        ray = np.nonzero(hit)[0]
         # the same random draws whatever the noise settings, so a noise-free render is the noisy one minus noise
-        g_range = rng.standard_normal(n_rays, dtype=np.float32)[ray]
-        g_int = rng.standard_normal(n_rays, dtype=np.float32)[ray]
-        u_drop = rng.random(n_rays, dtype=np.float32)[ray]
-        th = t_hit[ray]
-        cos = np.abs(np.einsum("ij,ij->i", normal[ray], dirs[ray].astype(np.float32)))
-        intensity = np.clip(albedo[ray] * cos + np.float32(nz.intensity_std) * g_int, 0.0, 1.0)
-        r = th.astype(np.float64) + np.clip(g_range, -3.0, 3.0).astype(np.float64) * nz.range_std
-        frac = th / np.float32(self.sensor.max_range)
-        p_drop = nz.dropout + nz.dark_dropout * (intensity < nz.dark) + nz.far_dropout * frac * frac
-        keep = (r > max(self.sensor.min_range, 0.5)) & (u_drop >= p_drop)
-        ray, r, intensity, th = ray[keep], r[keep], intensity[keep], th[keep]
-        points = np.empty((ray.size, 4), dtype=np.float32)
-        points[:, :3] = self.directions[ray] * r[:, None]
-        points[:, 3] = intensity
-        world = self.scene.ego_pose(stamp)
+        g_range = rng.standard_normal(n_rays, dtype=np.float32)
+        g_int = rng.standard_normal(n_rays, dtype=np.float32)
+        u_drop = rng.random(n_rays, dtype=np.float32)
+        params = np.array(
+            [nz.range_std, nz.dropout, nz.dark_dropout, nz.dark, nz.far_dropout, nz.intensity_std,
+             self.sensor.max_range, max(self.sensor.min_range, 0.5)]
+        )  # fmt: skip
+        points = np.empty((n_rays, 4), dtype=np.float32)
+        ray = np.empty(n_rays, dtype=np.int64)
+        n = sensor_model(t_hit, normal, rays, albedo, g_range, g_int, u_drop, self.directions, params, points, ray)
+        ray = ray[:n].copy()
         return Frame(
-            points=points,
+            points=points[:n].copy(),
             labels=labels[ray],
             pose=self._map_pose(stamp, world),
             world_pose=world,
             stamp=stamp,
             point_times=None if ray_time is None else ray_time[ray],
-            ray=ray.astype(np.int64),
-            hit_range=th.astype(np.float64),
+            ray=ray,
+            hit_range=t_hit[ray].astype(np.float64),
         )
-
-
-def _rotate(v: np.ndarray, R: np.ndarray) -> np.ndarray:
-    """v @ R.T without BLAS (whose threads only add overhead for a 3x3 matrix)."""
-    return v[:, 0:1] * R[:, 0] + v[:, 1:2] * R[:, 1] + v[:, 2:3] * R[:, 2]
 
 
 def sensor_columns_divisible(W: int, slices: int) -> bool:
