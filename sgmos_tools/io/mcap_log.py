@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import contextlib
 import itertools
-import os
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 from types import TracebackType
@@ -75,9 +74,6 @@ class McapLogWriter:
     def close(self) -> None:
         self._writer.finish()
         self._stack.close()
-        umask = os.umask(0)
-        os.umask(umask)
-        self.path.chmod(0o666 & ~umask)  # the temporary file was private (mkstemp); give the log normal rights
 
     def abort(self) -> None:
         """Drop the temporary file (nothing is left at ``path``)."""
