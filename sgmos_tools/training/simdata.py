@@ -1,0 +1,50 @@
+"""Stores straight from the simulator (exact poses and labels, no odometry run): data for the demo checkpoint
+and the training tests. Equivalent to `sgmos-tools simulate` + `preprocess --poses dataset`, minus the KISS-ICP
+drift report."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..projection import project
+from ..sensors import Sensor, get_sensor
+from ..store import ScanRecord, SequenceStore, StoreWriter, open_store
+
+
+def simulated_store(
+    out: str | Path, *, seed: int, frames: int, sensor: str | Sensor = "hdl64-512", force: bool = False
+) -> SequenceStore:
+    """Render ``frames`` scans of the simulated town of ``seed`` into a store at ``out`` (reused when complete)."""
+    from ..sim import Simulator, build_scene
+
+    sens = get_sensor(sensor)
+    params = {"source": f"sgmos_tools.sim seed {seed}", "frames": frames}
+    writer = StoreWriter(out, sensor=sens, params=params, force=force)
+    if writer.resumed and (Path(out) / "poses.npy").is_file():
+        try:
+            return open_store(out)
+        except Exception:  # an interrupted earlier run: finish it below
+            pass
+    sim = Simulator(build_scene(seed, duration=frames / 10.0), sens)
+    records, poses, times = [], [], []
+    for i in range(frames):
+        name = f"{i:06d}"
+        points, labels, pose = sim.render(i)
+        if not writer.is_done(name):
+            proj = project(points, sens)
+            writer.write_scan(
+                name, points=points, image=proj.image, index=proj.index, row=proj.row, col=proj.col, labels=labels
+            )
+        records.append(ScanRecord(name, points.shape[0]))
+        poses.append(pose)
+        times.append(sim.stamp(i))
+    return writer.finalize(
+        records,
+        poses=np.stack(poses),
+        times=np.asarray(times),
+        poses_source="dataset",
+        has_labels=True,
+        has_point_times=False,
+    )
