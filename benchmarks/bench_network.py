@@ -35,19 +35,21 @@ from sgmos_tools.sensors import Sensor
 SEQ = Path(__file__).resolve().parents[2] / "shared" / "data" / "semantickitti-00-real" / "sequences" / "00"
 
 
-def timed(fn: Callable[[], Any], device: torch.device, warmup: int, repeats: int) -> tuple[float, float]:
-    """(best, median) wall time of fn() in ms; the best is the figure least disturbed by other load."""
+def timed(fn: Callable[[], Any], device: torch.device, warmup: int, repeats: int) -> tuple[float, float, float]:
+    """(best wall, median wall, best process CPU time) of fn() in ms. On a shared machine the best wall time is
+    the figure least disturbed by other load; with one thread the CPU time is what an idle core would take."""
     sync = torch.cuda.synchronize if device.type == "cuda" else (lambda: None)
     for _ in range(warmup):
         fn()
     sync()
-    times = []
+    wall, cpu = [], []
     for _ in range(repeats):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         fn()
         sync()
-        times.append((time.perf_counter() - t) * 1e3)
-    return min(times), statistics.median(times)
+        wall.append((time.perf_counter() - t) * 1e3)
+        cpu.append((time.process_time() - c) * 1e3)
+    return min(wall), statistics.median(wall), min(cpu)
 
 
 def lmnet_residual(points_cur: np.ndarray, points_prev: np.ndarray, T_prev_to_cur: np.ndarray, s: Sensor) -> np.ndarray:
@@ -124,11 +126,12 @@ def main() -> None:
             print(json.dumps(r))
         return
     keys = ["semantic_ms", "asa_ms", "mos_ms", "knn_ms", "network_total_ms", "lmnet_residual_numpy_ms"]
-    print(f"device {device}, {args.threads} threads, width {args.net_width}, best / median of {args.repeats} (ms)")
+    head = f"device {device}, {args.threads} threads, width {args.net_width}, {args.repeats} runs"
+    print(head + " (ms: best wall / median wall / best process CPU)")
     print("| image | " + " | ".join(k.removesuffix("_ms") for k in keys) + " | load |")
     print("|---|" + "---:|" * (len(keys) + 1))
     for r in rows:
-        cells = " | ".join(f"{r[k][0]:.1f} / {r[k][1]:.1f}" for k in keys)
+        cells = " | ".join(f"{r[k][0]:.0f} / {r[k][1]:.0f} / {r[k][2]:.0f}" for k in keys)
         print(f"| {r['H']}x{r['W']} | {cells} | {r['loadavg_1min']:.1f} |")
 
 
