@@ -180,3 +180,20 @@ def test_sweep_motion_gives_point_times_and_exact_static_hits(scene):
     world0 = xyz @ f.world_pose[:3, :3].T + f.world_pose[:3, 3]
     d0 = _o3d_scene(scene.static).compute_distance(o3d.core.Tensor(world0.astype(np.float32))).numpy()
     assert d0.max() > 0.05
+
+
+def test_culling_rays_for_actors_changes_nothing(scene):
+    """Only rays that may hit an actor are cast against the actors; casting all of them gives the same scan."""
+    culled = Simulator(scene, SENSOR)
+    full = Simulator(scene, SENSOR)
+    posed = full._actors.posed
+
+    def everything(*args, **kwargs):
+        verts, labels, albedo, mask = posed(*args, **kwargs)
+        return verts, labels, albedo, np.ones_like(mask)
+
+    full._actors.posed = everything
+    for i in (0, 33, 66, 99, 119):
+        a, b = culled.render_frame(i), full.render_frame(i)
+        np.testing.assert_array_equal(a.points, b.points)
+        np.testing.assert_array_equal(a.labels, b.labels)

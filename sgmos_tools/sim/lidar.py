@@ -13,11 +13,10 @@ import numpy as np
 
 from ..geometry import invert
 from ..sensors import Sensor, get_sensor
+from .actor_batch import ActorBatch
 from .kernels import make_rays, make_rays_sweep, sensor_model
-from .materials import MOVING_TWIN
-from .meshes import Mesh, concat
+from .meshes import Mesh
 from .scene import Scene
-from .trajectories import MOVING_MIN_DISPLACEMENT, MOVING_WINDOW, poses_from
 
 
 @dataclass(frozen=True)
@@ -106,9 +105,12 @@ class Simulator:
         self.sweep_motion = sweep_motion
         self.slices = slices if sensor_columns_divisible(self.sensor.W, slices) else 1
         self.directions = beam_directions(self.sensor)
+        self._pitch = np.arcsin(self.directions[: self.sensor.H, 2])  # beam elevations, top beam first
         self._static = _raycasting_scene(scene.static)
         self._static_labels = (scene.static.instance.astype(np.uint32) << 16) | scene.static.semantic
         self._origin_inv = invert(scene.ego_pose(0.0))
+        self._actors = ActorBatch(scene.actors, self.rate)
+        self._actor_triangles = np.ascontiguousarray(self._actors.triangles, dtype=np.uint32)
         # culling radius: actors farther than this from the sensor cannot be hit
         self._reach = self.sensor.max_range + max((a.radius for a in scene.actors), default=0.0) + 1.0
 
@@ -127,40 +129,7 @@ class Simulator:
         f = self.render_frame(i)
         return f.points, f.labels, f.pose
 
-    def _dynamic(self, t: float, pose: np.ndarray) -> tuple[Mesh, np.ndarray, np.ndarray]:
-        """Actors within reach of the sensor at ``pose``, posed at time t: (mesh, raw label per triangle,
-        (W,) bool columns whose rays may hit one of them)."""
-        parts, labels = [], []
-        W = self.sensor.W
-        columns = np.zeros(W, dtype=bool)
-        h = MOVING_WINDOW / 2.0
-        times = np.asarray([t - h, t, t + h])
-        R, o = pose[:3, :3], pose[:3, 3]
-        for a in self.scene.actors:
-            xy, heading = a.trajectory.xy_heading(times)
-            d = np.hypot(xy[1, 0] - o[0], xy[1, 1] - o[1])
-            if d > self._reach:
-                continue
-            T = poses_from(xy[1:2], heading[1:2], a.trajectory.z)[0]
-            parts.append(a.shape.transformed(T))
-            moving = np.hypot(*(xy[2] - xy[0])) > MOVING_MIN_DISPLACEMENT
-            semantic = MOVING_TWIN[a.semantic] if moving else a.semantic
-            labels.append(np.full(a.shape.n_triangles, (a.instance << 16) | semantic, dtype=np.uint32))
-            # the columns the actor's bounding cylinder covers, seen from the sensor (with a margin)
-            radius = a.radius + 0.3
-            if d <= radius + 0.5:
-                columns[:] = True
-                continue
-            rel = R.T @ np.array([xy[1, 0] - o[0], xy[1, 1] - o[1], 0.0])
-            yaw = np.arctan2(rel[1], rel[0])
-            half = np.arcsin(min(1.0, radius / np.hypot(rel[0], rel[1]))) + 0.02
-            c0 = int(np.floor(0.5 * (1.0 - (yaw + half) / np.pi) * W)) - 1
-            c1 = int(np.ceil(0.5 * (1.0 - (yaw - half) / np.pi) * W)) + 1
-            columns[np.arange(c0, c1 + 1) % W] = True
-        mesh = concat(parts)
-        return mesh, (np.concatenate(labels) if labels else np.zeros(0, dtype=np.uint32)), columns
-
-    def _cast(self, rays: np.ndarray, t_actor: float, pose: np.ndarray, col0: int = 0):
+    def _cast(self, rays: np.ndarray, t_actor: float, pose: np.ndarray, col0: int = 0, scan: int | None = None):
         """Cast float32 rays (n, 6) of consecutive columns starting at ``col0`` into the static world and the
         actors at time ``t_actor``; (t_hit, labels, albedo, normals) of the first hit of each."""
         import open3d as o3d
@@ -172,13 +141,16 @@ class Simulator:
         prim = np.where(np.isfinite(t_hit), prim, 0)
         labels = self._static_labels[prim]
         albedo = self.scene.static.albedo[prim]
-        mesh, dyn_labels, columns = self._dynamic(t_actor, pose)
-        if mesh.n_triangles:
+        if self._actors.triangles.shape[0]:
+            verts, dyn_labels, dyn_albedo, mask = self._actors.posed(
+                t_actor, pose, self.sensor.W, self._pitch, self._reach, scan
+            )
             H = self.sensor.H
-            n_cols = rays.shape[0] // H
-            sel = np.nonzero(np.repeat(columns[col0 : col0 + n_cols], H))[0]
+            sel = np.nonzero(mask[col0 : col0 + rays.shape[0] // H].reshape(-1))[0]
             if sel.size:
-                dhit = _raycasting_scene(mesh).cast_rays(o3d.core.Tensor(rays[sel]))
+                dyn = o3d.t.geometry.RaycastingScene()
+                dyn.add_triangles(o3d.core.Tensor(verts.astype(np.float32)), o3d.core.Tensor(self._actor_triangles))
+                dhit = dyn.cast_rays(o3d.core.Tensor(rays[sel]))
                 dt_hit = dhit["t_hit"].numpy()
                 closer = dt_hit < t_hit[sel]
                 idx = sel[closer]
@@ -186,7 +158,7 @@ class Simulator:
                 t_hit[idx] = dt_hit[closer]
                 normal[idx] = dhit["primitive_normals"].numpy()[closer]
                 labels[idx] = dyn_labels[dprim]
-                albedo[idx] = mesh.albedo[dprim]
+                albedo[idx] = dyn_albedo[dprim]
         return t_hit, labels, albedo, normal
 
     def render_frame(self, i: int) -> Frame:
@@ -199,7 +171,7 @@ class Simulator:
         world = self.scene.ego_pose(stamp)
         if not self.sweep_motion:
             make_rays(local, world[:3, :3], world[:3, 3], rays)
-            t_hit, labels, albedo, normal = self._cast(rays, stamp, world)
+            t_hit, labels, albedo, normal = self._cast(rays, stamp, world, 0, i)
             ray_time = None
         else:
             period = 1.0 / self.rate
