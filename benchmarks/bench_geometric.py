@@ -27,10 +27,15 @@ from sgmos_tools.store import SequenceStore
 GRID = [
     {"grow_max_hits": 3, "vote_from": (1, 5)},
     {"grow_max_hits": 10, "vote_from": (1, 5)},
-    {"grow_max_hits": 1000, "vote_from": (1, 5)},
-    {"grow_max_hits": 1000, "vote_from": (1, 5), "window_cols": 2},
-    {"grow_max_hits": 1000, "vote_from": (1, 3)},
-    {"grow_max_hits": 1000, "vote_from": (1, 5, 10)},
+    {"grow_max_hits": 0, "vote_from": (1, 5)},  # 0: growing is never blocked by hits
+    {"grow_max_hits": 0, "vote_from": (1, 5), "window_cols": 2},
+    {"grow_max_hits": 0, "vote_from": (1, 3)},
+    {"grow_max_hits": 0, "vote_from": (1, 5, 10)},
+    # second round, around the best of the first
+    {"grow_max_hits": 6, "vote_from": (1, 5)},
+    {"grow_max_hits": 10, "vote_from": (1, 5), "window_cols": 2},
+    {"grow_max_hits": 10, "vote_from": (1, 5), "tau_rel": 0.02},
+    {"grow_max_hits": 10, "vote_from": (1, 5, 10)},
 ]
 
 
@@ -81,15 +86,15 @@ def score(store: SequenceStore, pred_dir: Path) -> dict[str, Any]:
     return out
 
 
-def map_scores(store: SequenceStore, work: Path, tag: str) -> dict[str, Any]:
-    """SA / DA / AA of the raw-resolution map built from the store's predictions (benchmark radius 0.05 m)."""
+def map_scores(store: SequenceStore, work: Path, tag: str, labels: str = "predictions") -> dict[str, Any]:
+    """SA / DA / AA (percent) of the raw-resolution map built with ``labels`` (benchmark radius 0.05 m)."""
     from sgmos_tools.pipelines.build_map import build_map
     from sgmos_tools.pipelines.evaluate_map import evaluate_map
 
     path = work / f"map-{tag}.ply"
-    build_map(store, path, labels="predictions", voxel=0.0, drop_moving=True)
+    build_map(store, path, labels=labels, voxel=0.0, drop_moving=True)
     r = evaluate_map(path, store)
-    return {k: r[k] for k in ("SA", "DA", "AA") if k in r} or r
+    return {k: r[k] for k in ("SA", "DA", "AA", "map_points")}
 
 
 def main() -> None:
@@ -99,6 +104,7 @@ def main() -> None:
     ap.add_argument("--sensor", default="hdl64-512")
     ap.add_argument("--poses", nargs="+", default=["dataset"])
     ap.add_argument("--grid", action="store_true", help="Try every setting of GRID (tuning seeds only).")
+    ap.add_argument("--grid-from", type=int, default=0, help="Skip the first N settings of GRID.")
     ap.add_argument("--set", default="{}", help="JSON parameter overrides for a single run.")
     ap.add_argument("--map", action="store_true", help="Also build the map and score SA/DA/AA.")
     ap.add_argument("--work", type=Path, default=Path("/tmp/sgmos-bench-geometric"))
@@ -114,14 +120,20 @@ def main() -> None:
             row["s_per_scan"] = round((time.perf_counter() - t0) / len(store), 3)
             if args.map:
                 row.update(map_scores(store, args.work, f"{seed}-{poses}-{k}"))
+                gt = map_scores(store, args.work, f"{seed}-{poses}-gt", labels="ground-truth")
+                row.update({f"gt_labels_{key}": v for key, v in gt.items()})
             rows.append(row)
             print(json.dumps(row), flush=True)
-    print("\n| seed | poses | params | moving IoU % | precision % | recall % | FP parked cars % | FP structure % |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("\n| seed | poses | params | moving IoU % | precision % | recall % | FP parked cars % | FP structure % |"
+          + (" SA / DA / AA (map) |" if args.map else ""))  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|" + ("---|" if args.map else ""))
     for r in rows:
         pct = [f"{100 * r[k]:.2f}" if r[k] is not None else "-" for k in
                ("iou_moving", "precision", "recall", "fp_rate_parked_car", "fp_rate_structure")]  # fmt: skip
-        print(f"| {r['seed']} | {r['poses']} | `{json.dumps(r['params'])}` | " + " | ".join(pct) + " |")
+        line = f"| {r['seed']} | {r['poses']} | `{json.dumps(r['params'])}` | " + " | ".join(pct) + " |"
+        if args.map:
+            line += f" {r['SA']:.2f} / {r['DA']:.2f} / {r['AA']:.2f} |"
+        print(line)
 
 
 if __name__ == "__main__":

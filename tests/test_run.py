@@ -64,6 +64,27 @@ def test_run_from_a_simulated_mcap_log(sim_seq, tmp_path):
     assert xyz.shape[0] == seq["map_points"] > 1000
 
 
+def test_run_with_a_checkpoint_uses_the_network(sim_seq, tmp_path):
+    import torch
+
+    from sgmos_tools.models.checkpoint import save_checkpoint
+    from sgmos_tools.models.sgmos import SGMOS
+    from sgmos_tools.sensors import get_sensor
+
+    torch.manual_seed(0)
+    ckpt = tmp_path / "tiny.pt"
+    save_checkpoint(ckpt, SGMOS(get_sensor("hdl64-512"), 2, width=4).eval(), provenance={"test": "untrained"})
+    out = tmp_path / "out"
+    args = [str(sim_seq), "--out", str(out), "--sensor", "hdl64-512", "--poses", "dataset", "--frames", "0:4"]
+    rep = _run([*args, "--model", str(ckpt), "--device", "cpu"])
+    (seq,) = rep["sequences"]
+    assert seq["method"] == "network" and seq["scans"] == 4
+    store = open_store(out / "store")
+    for i, name in enumerate(store.names):
+        assert read_prediction(store.predictions_dir, name, expected=store.num_points(i)).size > 0
+    assert (out / "map.ply").is_file()
+
+
 def test_run_reports_bad_input_in_one_line(tmp_path):
     r = runner.invoke(app, ["run", str(tmp_path / "missing.mcap"), "--out", str(tmp_path / "o")])
     assert r.exit_code == 2

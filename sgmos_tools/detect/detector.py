@@ -145,7 +145,7 @@ class GeometricDetector:
         win = index >= 0
         idx = np.where(win, index, 0)
         seeds = win & moving[idx]
-        confirmed_static = win & (n_free[idx] == 0) & (n_hit[idx] >= p.grow_max_hits)
+        confirmed_static = win & (n_free[idx] == 0) & (n_hit[idx] >= p.grow_max_hits) & (p.grow_max_hits > 0)
         level = np.abs(np.nan_to_num(normal_img[..., 2])) > p.ground_normal_z
         blocked = confirmed_static | level | ~win
         return grow_region(image[0], seeds, blocked, tau0=p.grow_tau0, rel=p.grow_rel, steps=p.grow_steps)

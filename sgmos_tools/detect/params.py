@@ -31,12 +31,12 @@ class GeometricParams:
     ego_range: float = 2.5  # points and query returns nearer than this carry no evidence
     min_free: int = 2  # vote: n_free >= min_free and n_free >= free_ratio * (n_free + n_hit)
     free_ratio: float = 0.5
-    vote_from: tuple[int, ...] = (1,)  # also vote over only the scans at least this far apart (slow movers)
+    vote_from: tuple[int, ...] = (1, 5)  # also vote over only the scans at least this far apart (slow movers)
     grow: bool = True  # region growing from moving seeds over connected pixels of similar range
     grow_tau0: float = 0.15
     grow_rel: float = 0.02
     grow_steps: int = 20  # at most this many pixels away from a seed (0: unbounded)
-    grow_max_hits: int = 3  # never grow into pixels seen occupied this often with no free evidence
+    grow_max_hits: int = 10  # never grow into pixels seen occupied this often with no free evidence (0: no limit)
     ground_normal_z: float = 0.9  # pixels with |normal z| above this (level surfaces) are not grown into
 
     def __post_init__(self) -> None:
