@@ -144,3 +144,22 @@ def test_cli_simulate_writes_a_sequence_and_rejects_bad_options(tmp_path):
     assert res.exit_code == 2 and "kitti, mcap or both" in res.output and "Traceback" not in res.output
     res = runner.invoke(app, ["simulate", str(tmp_path / "e"), "--frames", "2", "--sensor", "nosuch"])
     assert res.exit_code == 2 and "unknown sensor" in res.output
+
+
+def test_mcap_with_sweep_motion_carries_per_point_times(tmp_path):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    out = tmp_path / "sweep"
+    write_sequence(out, frames=2, sensor=SENSOR, seed=0, fmt="mcap", sweep_motion=True)
+    assert not (out / "sequences").exists()
+    sim = Simulator(build_scene(0, duration=0.2), SENSOR, sweep_motion=True)
+    with (out / "sim.mcap").open("rb") as f:
+        msgs = [m for _s, c, _m, m in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages()
+                if c.topic == "/points"]  # fmt: skip
+    for i, msg in enumerate(msgs):
+        arr = _cloud_array(msg)
+        frame = sim.render_frame(i)
+        assert [f.name for f in msg.fields] == ["x", "y", "z", "intensity", "t", "label"]
+        np.testing.assert_array_equal(arr["t"], frame.point_times.astype(np.float32))
+        np.testing.assert_array_equal(arr["label"], frame.labels)
