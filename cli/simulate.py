@@ -28,8 +28,9 @@ def simulate(
 ) -> None:
     """Simulate a drive through a procedural town with moving cars, cyclists and pedestrians.
 
-    Every point gets its SemanticKITTI label (moving classes 252-254 while an object moves, instance ids in the
-    upper 16 bits); poses are exact.
+    Each point gets its SemanticKITTI label (252-254 while its object moves, instance id in the upper 16 bits).
+
+    Poses are exact; the same seed gives the same bytes.
 
     [bold]Examples[/]
 
