@@ -129,69 +129,64 @@ class Simulator:
         f = self.render_frame(i)
         return f.points, f.labels, f.pose
 
-    def _cast(self, rays: np.ndarray, t_actor: float, pose: np.ndarray, col0: int = 0, scan: int | None = None):
-        """Cast float32 rays (n, 6) of consecutive columns starting at ``col0`` into the static world and the
-        actors at time ``t_actor``; (t_hit, labels, albedo, normals) of the first hit of each."""
+    def _cast_static(self, rays: np.ndarray):
+        """First hits of float32 rays (n, 6) in the static world: (t_hit, labels, albedo, normals)."""
         import open3d as o3d
 
         hit = self._static.cast_rays(o3d.core.Tensor(rays))
         t_hit = hit["t_hit"].numpy()
-        prim = hit["primitive_ids"].numpy()
-        normal = hit["primitive_normals"].numpy()
-        prim = np.where(np.isfinite(t_hit), prim, 0)
-        labels = self._static_labels[prim]
-        albedo = self.scene.static.albedo[prim]
-        if self._actors.triangles.shape[0]:
-            verts, dyn_labels, dyn_albedo, mask = self._actors.posed(
-                t_actor, pose, self.sensor.W, self._pitch, self._reach, scan
-            )
-            H = self.sensor.H
-            sel = np.nonzero(mask[col0 : col0 + rays.shape[0] // H].reshape(-1))[0]
-            if sel.size:
-                dyn = o3d.t.geometry.RaycastingScene()
-                dyn.add_triangles(o3d.core.Tensor(verts.astype(np.float32)), o3d.core.Tensor(self._actor_triangles))
-                dhit = dyn.cast_rays(o3d.core.Tensor(rays[sel]))
-                dt_hit = dhit["t_hit"].numpy()
-                closer = dt_hit < t_hit[sel]
-                idx = sel[closer]
-                dprim = dhit["primitive_ids"].numpy()[closer]
-                t_hit[idx] = dt_hit[closer]
-                normal[idx] = dhit["primitive_normals"].numpy()[closer]
-                labels[idx] = dyn_labels[dprim]
-                albedo[idx] = dyn_albedo[dprim]
-        return t_hit, labels, albedo, normal
+        prim = np.where(np.isfinite(t_hit), hit["primitive_ids"].numpy(), 0)
+        return t_hit, self._static_labels[prim], self.scene.static.albedo[prim], hit["primitive_normals"].numpy()
+
+    def _cast_actors(self, rays, hits, t: float, pose: np.ndarray, col0: int, scan: int | None) -> None:
+        """Replace ``hits`` (of rays of consecutive columns from ``col0``) where an actor at time t is closer."""
+        import open3d as o3d
+
+        if not self._actors.triangles.shape[0]:
+            return
+        t_hit, labels, albedo, normal = hits
+        verts, dyn_labels, dyn_albedo, mask = self._actors.posed(t, pose, self.sensor.W, self._pitch, self._reach, scan)
+        sel = np.nonzero(mask[col0 : col0 + rays.shape[0] // self.sensor.H].reshape(-1))[0]
+        if not sel.size:
+            return
+        dyn = o3d.t.geometry.RaycastingScene()
+        dyn.add_triangles(o3d.core.Tensor(verts.astype(np.float32)), o3d.core.Tensor(self._actor_triangles))
+        dhit = dyn.cast_rays(o3d.core.Tensor(rays[sel]))
+        dt_hit = dhit["t_hit"].numpy()
+        closer = dt_hit < t_hit[sel]
+        idx = sel[closer]
+        dprim = dhit["primitive_ids"].numpy()[closer]
+        t_hit[idx] = dt_hit[closer]
+        normal[idx] = dhit["primitive_normals"].numpy()[closer]
+        labels[idx] = dyn_labels[dprim]
+        albedo[idx] = dyn_albedo[dprim]
 
     def render_frame(self, i: int) -> Frame:
         """Scan i with its ground truth (see :class:`Frame`)."""
         stamp = self.stamp(i)
         H, W = self.sensor.H, self.sensor.W
         local = self.directions
-        n_rays = local.shape[0]
-        rays = np.empty((n_rays, 6), dtype=np.float32)
+        rays = np.empty((local.shape[0], 6), dtype=np.float32)
         world = self.scene.ego_pose(stamp)
         if not self.sweep_motion:
             make_rays(local, world[:3, :3], world[:3, 3], rays)
-            t_hit, labels, albedo, normal = self._cast(rays, stamp, world, 0, i)
+            hits = self._cast_static(rays)
+            self._cast_actors(rays, hits, stamp, world, 0, i)
             ray_time = None
         else:
             period = 1.0 / self.rate
             col_time = ((np.arange(W) + 0.5) / W - 0.5) * period
             Ts = self.scene.ego_pose(stamp + col_time)  # (W, 4, 4)
             make_rays_sweep(local, np.ascontiguousarray(Ts[:, :3, :3]), np.ascontiguousarray(Ts[:, :3, 3]), H, rays)
-            t_hit = np.empty(n_rays, dtype=np.float32)
-            labels = np.empty(n_rays, dtype=np.uint32)
-            albedo = np.empty(n_rays, dtype=np.float32)
-            normal = np.empty((n_rays, 3), dtype=np.float32)
+            hits = self._cast_static(rays)
             per = W // self.slices
             for k in range(self.slices):
-                cols = slice(k * per, (k + 1) * per)
                 rs = slice(k * per * H, (k + 1) * per * H)
-                mid = k * per + per // 2
-                t_hit[rs], labels[rs], albedo[rs], normal[rs] = self._cast(
-                    rays[rs], stamp + float(col_time[cols].mean()), Ts[mid], k * per
-                )
+                part = tuple(h[rs] for h in hits)  # views: the actors' hits are written into ``hits``
+                t_mid = stamp + float(col_time[k * per : (k + 1) * per].mean())
+                self._cast_actors(rays[rs], part, t_mid, Ts[k * per + per // 2], k * per, None)
             ray_time = np.repeat(col_time, H)
-        return self._finish(i, stamp, world, t_hit, labels, albedo, normal, rays, ray_time)
+        return self._finish(i, stamp, world, *hits, rays, ray_time)
 
     def _finish(self, i, stamp, world, t_hit, labels, albedo, normal, rays, ray_time) -> Frame:
         nz = self.noise
