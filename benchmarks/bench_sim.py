@@ -1,4 +1,5 @@
-"""Benchmark of `sgmos-tools simulate`: scans per second end to end, and where the time of one scan goes.
+"""Benchmark of `sgmos-tools simulate`: scans per second (steady state, and end to end including building the
+scene and its ray-casting structure), and where the time of one scan goes.
 
     python benchmarks/bench_sim.py                      # hdl64, 100 scans, KITTI output
     python benchmarks/bench_sim.py --sensor hdl64-512 --frames 50 --format both --repeats 3
@@ -66,17 +67,26 @@ def main() -> None:
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
 
-    from sgmos_tools.pipelines.simulate import simulate
+    from sgmos_tools.sim.writer import write_sequence
 
     load0 = os.getloadavg()[0]
     runs = []
     for _ in range(args.repeats):
         work = Path(tempfile.mkdtemp(prefix="bench_sim_"))
+        stamps: list[float] = []
         try:
             t0 = time.perf_counter()
-            r = simulate(work, frames=args.frames, sensor=args.sensor, seed=args.seed, fmt=args.format)
+            r = write_sequence(
+                work,
+                frames=args.frames,
+                sensor=args.sensor,
+                seed=args.seed,
+                fmt=args.format,
+                on_frame=lambda _i, s=stamps: s.append(time.perf_counter()),
+            )
             wall = time.perf_counter() - t0
-            runs.append({"seconds": wall, "scans_per_s": args.frames / wall, "points": r.points})
+            steady = (len(stamps) - 1) / (stamps[-1] - stamps[0])  # scans written per second after the first
+            runs.append({"seconds": wall, "scans_per_s": args.frames / wall, "steady": steady, "points": r["points"]})
         finally:
             shutil.rmtree(work, ignore_errors=True)
     result = {
@@ -86,6 +96,9 @@ def main() -> None:
         "cores": os.cpu_count(),
         "load_before": round(load0, 2),
         "load_after": round(os.getloadavg()[0], 2),
+        "setup_s": round(float(np.median([r["seconds"] - args.frames / r["steady"] for r in runs])), 2),
+        "steady_scans_per_s_best": round(max(r["steady"] for r in runs), 1),
+        "steady_scans_per_s_median": round(float(np.median([r["steady"] for r in runs])), 1),
         "scans_per_s_best": round(max(r["scans_per_s"] for r in runs), 1),
         "scans_per_s_median": round(float(np.median([r["scans_per_s"] for r in runs])), 1),
         "points_per_scan": round(runs[0]["points"] / args.frames),

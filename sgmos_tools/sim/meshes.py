@@ -95,21 +95,18 @@ class MeshBuilder:
         return concat(self._parts)
 
 
-# Box faces as quads of corner indices (corner k has bits x, y, z), wound outward.
+# Box corners (corner k has bits x, y, z) and faces as quads of corner indices, wound outward.
+_BOX_CORNERS = np.array([[(k & 1) * 2 - 1, ((k >> 1) & 1) * 2 - 1, ((k >> 2) & 1) * 2 - 1] for k in range(8)], float)
 _BOX_QUADS = ((0, 2, 3, 1), (4, 5, 7, 6), (0, 1, 5, 4), (2, 6, 7, 3), (0, 4, 6, 2), (1, 3, 7, 5))
+_BOX_TRIS = np.array([t for a, b, c, d in _BOX_QUADS for t in ((a, b, c), (a, c, d))], dtype=np.int64)
 
 
 def box(center: tuple[float, float, float], size: tuple[float, float, float], yaw: float = 0.0):
     """An oriented box: (vertices (8, 3), triangles (12, 3)); ``center`` is the box centre."""
-    sx, sy, sz = (s / 2.0 for s in size)
-    corners = np.array([[(-sx, sx)[k & 1], (-sy, sy)[(k >> 1) & 1], (-sz, sz)[(k >> 2) & 1]] for k in range(8)])
+    corners = _BOX_CORNERS * (np.asarray(size, dtype=np.float64) / 2.0)
     c, s = math.cos(yaw), math.sin(yaw)
     rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    v = corners @ rot.T + np.asarray(center, dtype=np.float64)
-    tris = []
-    for a, b, cc, d in _BOX_QUADS:
-        tris += [(a, b, cc), (a, cc, d)]
-    return v, np.asarray(tris, dtype=np.int64)
+    return corners @ rot.T + np.asarray(center, dtype=np.float64), _BOX_TRIS.copy()
 
 
 def cylinder(x: float, y: float, z0: float, z1: float, radius: float, segments: int = 8):
