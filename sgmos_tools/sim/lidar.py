@@ -18,6 +18,8 @@ from .kernels import make_rays, make_rays_sweep, sensor_model
 from .meshes import Mesh
 from .scene import Scene
 
+CAST_CHUNK = 16384  # rays per Open3D call
+
 
 @dataclass(frozen=True)
 class Noise:
@@ -133,10 +135,17 @@ class Simulator:
         """First hits of float32 rays (n, 6) in the static world: (t_hit, labels, albedo, normals)."""
         import open3d as o3d
 
-        hit = self._static.cast_rays(o3d.core.Tensor(rays))
-        t_hit = hit["t_hit"].numpy()
-        prim = np.where(np.isfinite(t_hit), hit["primitive_ids"].numpy(), 0)
-        return t_hit, self._static_labels[prim], self.scene.static.albedo[prim], hit["primitive_normals"].numpy()
+        n = rays.shape[0]
+        t_hit = np.empty(n, dtype=np.float32)
+        prim = np.empty(n, dtype=np.uint32)
+        normal = np.empty((n, 3), dtype=np.float32)
+        for a in range(0, n, CAST_CHUNK):  # Open3D is faster per ray on moderate batches than on one huge one
+            hit = self._static.cast_rays(o3d.core.Tensor(rays[a : a + CAST_CHUNK]))
+            t_hit[a : a + CAST_CHUNK] = hit["t_hit"].numpy()
+            prim[a : a + CAST_CHUNK] = hit["primitive_ids"].numpy()
+            normal[a : a + CAST_CHUNK] = hit["primitive_normals"].numpy()
+        prim = np.where(np.isfinite(t_hit), prim, 0)
+        return t_hit, self._static_labels[prim], self.scene.static.albedo[prim], normal
 
     def _cast_actors(self, rays, hits, t: float, pose: np.ndarray, col0: int, scan: int | None) -> None:
         """Replace ``hits`` (of rays of consecutive columns from ``col0``) where an actor at time t is closer."""
