@@ -15,9 +15,28 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import time
 from pathlib import Path
+
+
+def record_simulation(src: Path, dst: Path, args: argparse.Namespace) -> None:
+    """Copy the checkpoint with the simulated data it was trained on written into its provenance."""
+    from sgmos_tools.models.checkpoint import load_checkpoint, save_checkpoint
+
+    model, meta = load_checkpoint(src)
+    sim = {
+        "sensor": args.sensor,
+        "train_seeds": args.train_seeds,
+        "frames": args.frames,
+        "val_seed": args.val_seed,
+        "test_seed": args.test_seed,
+        "script": "benchmarks/train_demo.py",
+    }
+    prov = {**meta["provenance"], "simulated": sim}
+    prov["train"] = [Path(p).name for p in prov.get("train", [])]  # no local absolute paths in a shipped file
+    prov["val"] = Path(prov["val"]).name if prov.get("val") else None
+    prov["init"] = Path(prov["init"]).name if prov.get("init") else None
+    save_checkpoint(dst, model, provenance=prov)
 
 
 def main() -> None:
@@ -88,8 +107,7 @@ def main() -> None:
     mos = train(train_stores, mos_ckpt, val=val.root, epochs=args.epochs, stage="mos", init=sem_ckpt, **common)
     t_mos = time.perf_counter() - t2
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    if args.out.resolve() != mos_ckpt.resolve():
-        shutil.copyfile(mos_ckpt, args.out)
+    record_simulation(mos_ckpt, args.out, args)
     pred = work / f"pred-{args.test_seed}"
     t3 = time.perf_counter()
     seg = segment_store(test, pred, model_path=args.out, device=args.device, batch=args.batch, force=True)

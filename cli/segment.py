@@ -14,7 +14,10 @@ from .common import DeviceOpt, ForceOpt, QuietOpt, StoreArg, guarded, stderr_con
 def segment(
     store: StoreArg,
     model: Annotated[
-        Path | None, typer.Option("--model", "-m", help="SG-MOS checkpoint (ckpt.pt); without it: geometric.")
+        Path | None,
+        typer.Option(
+            "--model", "-m", help="SG-MOS checkpoint (ckpt.pt, or demo: the packaged one); without it: geometric."
+        ),
     ] = None,
     method: Annotated[
         str | None,

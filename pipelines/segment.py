@@ -81,6 +81,7 @@ def segment_store(
     """Run the SG-MOS checkpoint over every scan not yet predicted and write one .label per scan into ``out_dir``
     (default: the store's predictions/); with ``save_prob`` also NNNNNN.prob.npy (moving probability, float16)."""
     from sgmos_tools.models.checkpoint import file_sha256, load_checkpoint
+    from sgmos_tools.training.demo import resolve_model
     from sgmos_tools.training.distributed import resolve_device
     from sgmos_tools.training.inference import predict_store
 
@@ -90,7 +91,7 @@ def segment_store(
         store = open_store(store)
     if batch < 1:
         raise ConfigError("--batch must be at least 1")
-    model_path = Path(model_path)
+    model_path = resolve_model(model_path)
     dev = resolve_device(device)
     model, meta = load_checkpoint(model_path, device=dev)
     _check_sensor(store, model, model_path)

@@ -224,7 +224,9 @@ def train(
             model.load_state_dict(state["model"])
             cfg = TrainConfig(**{**state["config"], "epochs": epochs, "workers": workers})
         elif init is not None:
-            model, _ = load_checkpoint(init)
+            from sgmos_tools.training.demo import resolve_model
+
+            model, _ = load_checkpoint(resolve_model(init))
         else:
             model = SGMOS(sens, n_scans, width=width)
         if val_store is not None and (val_store.sensor.H, val_store.sensor.W) != (model.sensor.H, model.sensor.W):
