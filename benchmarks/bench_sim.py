@@ -43,7 +43,7 @@ def stages(sensor: str, seed: int, n: int = 30) -> dict[str, float]:
             t1 = time.perf_counter()
             sim._static.cast_rays(o3d.core.Tensor(rays))
             t2 = time.perf_counter()
-            sim._actors.posed(t, T, sim.sensor.W, sim._pitch, sim._reach)
+            sim._actors.posed(t, T, sim.sensor.W, sim._pitch, sim._reach, i)
             t3 = time.perf_counter()
             f = sim.render_frame(i)
             t4 = time.perf_counter()

@@ -36,15 +36,28 @@ def make_rays_sweep(local: np.ndarray, Rs: np.ndarray, origins: np.ndarray, H: i
         out[k, 5] = Rs[c, 2, 0] * x + Rs[c, 2, 1] * y + Rs[c, 2, 2] * z
 
 
+@numba.njit(cache=True, inline="always")
+def _mix(x: np.uint64) -> np.uint64:
+    """splitmix64: a counter-based generator, so ray k's random numbers depend only on (scan key, k)."""
+    z = x + np.uint64(0x9E3779B97F4A7C15)
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return z ^ (z >> np.uint64(31))
+
+
+@numba.njit(cache=True, inline="always")
+def _uniform(key: np.uint64, counter: np.uint64) -> float:
+    """A float in (0, 1]."""
+    return (np.float64(_mix(key + counter) >> np.uint64(11)) + 1.0) * (1.0 / 9007199254740992.0)
+
+
 @numba.njit(cache=True)
 def sensor_model(
     t_hit: np.ndarray,
     normal: np.ndarray,
     rays: np.ndarray,
     albedo: np.ndarray,
-    g_range: np.ndarray,
-    g_int: np.ndarray,
-    u_drop: np.ndarray,
+    key: np.uint64,
     local: np.ndarray,
     params: np.ndarray,
     points: np.ndarray,
@@ -52,26 +65,32 @@ def sensor_model(
 ) -> int:
     """Hits -> points: range noise, intensity from albedo and incidence, dropouts, range limits.
 
-    params: range_std, dropout, dark_dropout, dark, far_dropout, intensity_std, max_range, min_range.
+    params: range_std, dropout, dark_dropout, dark, far_dropout, intensity_std, max_range, min_range. Random
+    numbers come from ``key`` (one per scan) and the ray index, so they do not depend on which rays hit.
     Writes kept points (sensor frame) and their ray indices; returns how many were kept.
     """
     range_std, dropout, dark_dropout, dark = params[0], params[1], params[2], params[3]
     far_dropout, intensity_std, max_range, min_range = params[4], params[5], params[6], params[7]
+    two_pi = 2.0 * math.pi
     n = 0
     for k in range(t_hit.shape[0]):
         th = t_hit[k]
         if not (th <= max_range):  # also drops misses (inf) and NaN
             continue
+        c = np.uint64(k) * np.uint64(5)
+        g_range = math.sqrt(-2.0 * math.log(_uniform(key, c))) * math.cos(two_pi * _uniform(key, c + np.uint64(1)))
+        g_int = math.sqrt(-2.0 * math.log(_uniform(key, c + np.uint64(2)))) * math.cos(
+            two_pi * _uniform(key, c + np.uint64(3))
+        )
+        u_drop = _uniform(key, c + np.uint64(4))
         cos = abs(normal[k, 0] * rays[k, 3] + normal[k, 1] * rays[k, 4] + normal[k, 2] * rays[k, 5])
-        inten = albedo[k] * cos + intensity_std * g_int[k]
-        inten = min(max(inten, 0.0), 1.0)
-        g = min(max(g_range[k], -3.0), 3.0)
-        r = np.float64(th) + np.float64(g) * range_std
+        inten = min(max(albedo[k] * cos + intensity_std * g_int, 0.0), 1.0)
+        r = np.float64(th) + min(max(g_range, -3.0), 3.0) * range_std
         frac = th / max_range
         p = dropout + far_dropout * frac * frac
         if inten < dark:
             p += dark_dropout
-        if r <= min_range or u_drop[k] < p:
+        if r <= min_range or u_drop < p:
             continue
         points[n, 0] = local[k, 0] * r
         points[n, 1] = local[k, 1] * r
@@ -80,16 +99,3 @@ def sensor_model(
         ray_out[n] = k
         n += 1
     return n
-
-
-def warm_up() -> None:
-    """Compile (or load from cache) the kernels on tiny inputs."""
-    local = np.zeros((1, 3))
-    rays = np.zeros((1, 6), dtype=np.float32)
-    make_rays(local, np.eye(3), np.zeros(3), rays)
-    make_rays_sweep(local, np.eye(3)[None], np.zeros((1, 3)), 1, rays)
-    f = np.zeros(1, dtype=np.float32)
-    sensor_model(
-        np.full(1, math.inf, dtype=np.float32), np.zeros((1, 3), dtype=np.float32), rays, f, f, f, f, local,
-        np.zeros(8), np.zeros((1, 4), dtype=np.float32), np.zeros(1, dtype=np.int64),
-    )  # fmt: skip

@@ -199,22 +199,18 @@ class Simulator:
 
     def _finish(self, i, stamp, world, t_hit, labels, albedo, normal, rays, ray_time) -> Frame:
         nz = self.noise
-        rng = np.random.default_rng([self.scene.seed, int(i), 7])
         n_rays = t_hit.shape[0]
-        # the same random draws whatever the noise settings, so a noise-free render is the noisy one minus noise
-        g_range = rng.standard_normal(n_rays, dtype=np.float32)
-        g_int = rng.standard_normal(n_rays, dtype=np.float32)
-        u_drop = rng.random(n_rays, dtype=np.float32)
+        key = np.random.SeedSequence([self.scene.seed, int(i), 7]).generate_state(1, np.uint64)[0]
         params = np.array(
             [nz.range_std, nz.dropout, nz.dark_dropout, nz.dark, nz.far_dropout, nz.intensity_std,
              self.sensor.max_range, max(self.sensor.min_range, 0.5)]
         )  # fmt: skip
         points = np.empty((n_rays, 4), dtype=np.float32)
         ray = np.empty(n_rays, dtype=np.int64)
-        n = sensor_model(t_hit, normal, rays, albedo, g_range, g_int, u_drop, self.directions, params, points, ray)
-        ray = ray[:n].copy()
+        n = sensor_model(t_hit, normal, rays, albedo, key, self.directions, params, points, ray)
+        ray = ray[:n]
         return Frame(
-            points=points[:n].copy(),
+            points=points[:n],
             labels=labels[ray],
             pose=self._map_pose(stamp, world),
             world_pose=world,
