@@ -3,8 +3,6 @@ number of cores): ray construction and the sensor model applied to the hits."""
 
 from __future__ import annotations
 
-import math
-
 import numba
 import numpy as np
 
@@ -51,6 +49,17 @@ def _uniform(key: np.uint64, counter: np.uint64) -> float:
     return (np.float64(_mix(key + counter) >> np.uint64(11)) + 1.0) * (1.0 / 9007199254740992.0)
 
 
+@numba.njit(cache=True, inline="always")
+def _normal(key: np.uint64, counter: np.uint64) -> float:
+    """Unit-variance noise from one hash: the sum of its four 16-bit quarters as uniforms (Irwin-Hall, nearly
+    Gaussian within +-3.46 sigma; a fraction of the cost of Box-Muller's log and cosine)."""
+    h = _mix(key + counter)
+    m = np.uint64(0xFFFF)
+    total = np.float64(h & m) + np.float64((h >> np.uint64(16)) & m)
+    total += np.float64((h >> np.uint64(32)) & m) + np.float64(h >> np.uint64(48))
+    return (total / 65535.0 - 2.0) * 1.7320508075688772
+
+
 @numba.njit(cache=True)
 def sensor_model(
     t_hit: np.ndarray,
@@ -71,18 +80,15 @@ def sensor_model(
     """
     range_std, dropout, dark_dropout, dark = params[0], params[1], params[2], params[3]
     far_dropout, intensity_std, max_range, min_range = params[4], params[5], params[6], params[7]
-    two_pi = 2.0 * math.pi
     n = 0
     for k in range(t_hit.shape[0]):
         th = t_hit[k]
         if not (th <= max_range):  # also drops misses (inf) and NaN
             continue
-        c = np.uint64(k) * np.uint64(5)
-        g_range = math.sqrt(-2.0 * math.log(_uniform(key, c))) * math.cos(two_pi * _uniform(key, c + np.uint64(1)))
-        g_int = math.sqrt(-2.0 * math.log(_uniform(key, c + np.uint64(2)))) * math.cos(
-            two_pi * _uniform(key, c + np.uint64(3))
-        )
-        u_drop = _uniform(key, c + np.uint64(4))
+        c = np.uint64(k) * np.uint64(3)
+        g_range = _normal(key, c)
+        g_int = _normal(key, c + np.uint64(1))
+        u_drop = _uniform(key, c + np.uint64(2))
         cos = abs(normal[k, 0] * rays[k, 3] + normal[k, 1] * rays[k, 4] + normal[k, 2] * rays[k, 5])
         inten = min(max(albedo[k] * cos + intensity_std * g_int, 0.0), 1.0)
         r = np.float64(th) + min(max(g_range, -3.0), 3.0) * range_std

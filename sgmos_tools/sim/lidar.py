@@ -23,7 +23,7 @@ CAST_CHUNK = 16384  # rays per Open3D call
 
 @dataclass(frozen=True)
 class Noise:
-    """Range noise (Gaussian, metres, clipped at 3 sigma), random dropouts, intensity noise.
+    """Range noise (nearly Gaussian, metres, clipped at 3 sigma), random dropouts, intensity noise.
 
     Dropouts are more likely for dark or grazing returns (intensity below ``dark``) and far returns.
     """
