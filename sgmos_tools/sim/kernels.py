@@ -96,7 +96,7 @@ def sensor_model(
         p = dropout + far_dropout * frac * frac
         if inten < dark:
             p += dark_dropout
-        if r <= min_range or u_drop < p:
+        if r <= min_range or r > max_range or u_drop < p:
             continue
         points[n, 0] = local[k, 0] * r
         points[n, 1] = local[k, 1] * r
