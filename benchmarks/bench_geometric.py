@@ -86,13 +86,15 @@ def score(store: SequenceStore, pred_dir: Path) -> dict[str, Any]:
     return out
 
 
-def map_scores(store: SequenceStore, work: Path, tag: str, labels: str = "predictions") -> dict[str, Any]:
+def map_scores(
+    store: SequenceStore, work: Path, tag: str, labels: str = "predictions", dilate: float = 0.0
+) -> dict[str, Any]:
     """SA / DA / AA (percent) of the raw-resolution map built with ``labels`` (benchmark radius 0.05 m)."""
     from sgmos_tools.pipelines.build_map import build_map
     from sgmos_tools.pipelines.evaluate_map import evaluate_map
 
     path = work / f"map-{tag}.ply"
-    build_map(store, path, labels=labels, voxel=0.0, drop_moving=True)
+    build_map(store, path, labels=labels, voxel=0.0, drop_moving=True, dilate=dilate)
     r = evaluate_map(path, store)
     return {k: r[k] for k in ("SA", "DA", "AA", "map_points")}
 
@@ -107,9 +109,10 @@ def main() -> None:
     ap.add_argument("--grid-from", type=int, default=0, help="Skip the first N settings of GRID.")
     ap.add_argument("--set", default="{}", help="JSON parameter overrides for a single run.")
     ap.add_argument("--map", action="store_true", help="Also build the map and score SA/DA/AA.")
+    ap.add_argument("--dilate", type=float, default=0.0, help="build-map --dilate for the predicted-label map.")
     ap.add_argument("--work", type=Path, default=Path("/tmp/sgmos-bench-geometric"))
     args = ap.parse_args()
-    settings = GRID if args.grid else [json.loads(args.set)]
+    settings = GRID[args.grid_from :] if args.grid else [json.loads(args.set)]
     rows = []
     for seed, poses in itertools.product(args.seeds, args.poses):
         store = simulated_store(args.work, seed, args.frames, args.sensor, poses)
@@ -119,7 +122,7 @@ def main() -> None:
             row = {"seed": seed, "poses": poses, "params": params, **score(store, res.out_dir)}
             row["s_per_scan"] = round((time.perf_counter() - t0) / len(store), 3)
             if args.map:
-                row.update(map_scores(store, args.work, f"{seed}-{poses}-{k}"))
+                row.update(map_scores(store, args.work, f"{seed}-{poses}-{k}", dilate=args.dilate))
                 gt = map_scores(store, args.work, f"{seed}-{poses}-gt", labels="ground-truth")
                 row.update({f"gt_labels_{key}": v for key, v in gt.items()})
             rows.append(row)

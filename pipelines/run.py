@@ -139,11 +139,11 @@ def _segment(
     )
 
 
-def _build_map(store: SequenceStore, path: Path, *, voxel: float, progress: Progress) -> Any:
-    """The MAP helper's build-map on the fresh predictions, moving points dropped."""
+def _build_map(store: SequenceStore, path: Path, *, voxel: float, dilate: float, progress: Progress) -> Any:
+    """build-map on the fresh predictions, moving points dropped."""
     from .build_map import build_map
 
-    return build_map(store, path, labels="predictions", voxel=voxel, drop_moving=True, progress=progress)
+    return build_map(store, path, labels="predictions", voxel=voxel, drop_moving=True, dilate=dilate, progress=progress)
 
 
 def run_all(
@@ -159,6 +159,7 @@ def run_all(
     frames: str | None = None,
     workers: int = 1,
     voxel: float = 0.1,
+    dilate: float = 0.0,
     map: bool = True,
     device: str = "auto",
     batch: int = 4,
@@ -190,7 +191,9 @@ def run_all(
         extra: list[Path] = []
         if map:
             map_path = out / ("map.ply" if len(stores) == 1 else f"{store.root.name}-map.ply")
-            res, map_sec = _timed(lambda s=store, p=map_path: _build_map(s, p, voxel=voxel, progress=progress))
+            res, map_sec = _timed(
+                lambda s=store, p=map_path: _build_map(s, p, voxel=voxel, dilate=dilate, progress=progress)
+            )
             map_path, map_points = Path(res.out), int(res.map_points)
             extra = [Path(res.meta)] if getattr(res, "meta", None) else []
             warnings += list(getattr(res, "warnings", []))

@@ -1,5 +1,10 @@
 """The geometric method on a small simulated sequence: finds the moving actors, leaves parked cars and static
-structure alone. Floors and ceilings were measured with the defaults (see README, section geometric)."""
+structure alone.
+
+Measured with the defaults on this sequence (seed 2, 24 scans, hdl64-512, dataset poses): moving IoU 90.9 %,
+128 of 134 actor views found, 0.00 % of parked-car points and 0.08 % of static-structure points labelled moving.
+The floors and ceilings below leave room for changes to the simulated town.
+"""
 
 from __future__ import annotations
 
@@ -18,8 +23,9 @@ from sgmos_tools.metrics import ConfusionMOS
 from sgmos_tools.sensors import get_sensor
 
 SEED, FRAMES = 2, 24  # seed 7 is held apart for the README's report; 0-1 were used for tuning
-IOU_FLOOR = 0.70
-FP_PARKED_CEILING = 0.01
+IOU_FLOOR = 0.80
+FOUND_FLOOR = 0.85
+FP_PARKED_CEILING = 0.005
 FP_STRUCTURE_CEILING = 0.003
 
 
@@ -82,7 +88,7 @@ def test_most_moving_actors_are_found(sim_store, predicted):
                 total += 1
                 found += int(np.mean(pred[m] == MOS_MOVING) >= 0.5)
     assert total > 50
-    assert found / total >= 0.8
+    assert found / total >= FOUND_FLOOR
 
 
 def test_probabilities_agree_with_classes(sim_store, predicted):
