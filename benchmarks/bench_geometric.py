@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
+import shutil
 import time
 from pathlib import Path
 from typing import Any
@@ -117,8 +118,9 @@ def main() -> None:
     for seed, poses in itertools.product(args.seeds, args.poses):
         store = simulated_store(args.work, seed, args.frames, args.sensor, poses)
         for k, params in enumerate(settings):
+            shutil.rmtree(store.predictions_dir, ignore_errors=True)  # same settings would resume: start afresh
             t0 = time.perf_counter()
-            res = segment_geometric(store, force=True, **params)
+            res = segment_geometric(store, **params)
             row = {"seed": seed, "poses": poses, "params": params, **score(store, res.out_dir)}
             row["s_per_scan"] = round((time.perf_counter() - t0) / len(store), 3)
             if args.map:

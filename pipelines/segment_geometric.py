@@ -36,12 +36,15 @@ except ImportError:  # pragma: no cover - only before pipelines/segment.py exist
 
 
 METHOD = "geometric"
+# bumped whenever the detector's rules change, so that a resumed run never mixes old and new labels
+DETECTOR_VERSION = 2
 
 
 def geometric_meta(store: SequenceStore, params: GeometricParams) -> dict[str, Any]:
     """What decides the predictions' content: method, parameters, and the store's content digest."""
     return {
         "method": METHOD,
+        "detector_version": DETECTOR_VERSION,
         "params": params.to_dict(),
         "store_digest": store.manifest.get("params_digest"),
         "poses_source": store.manifest.get("poses_source"),

@@ -122,7 +122,7 @@ class GeometricDetector:
         moving &= active
         grown_count = 0
         if p.grow and moving.any():
-            grown = self._grow(image, store.index_map(t), moving, n_free, n_hit, normal_img)
+            grown = self._grow(image, store.index_map(t), moving, n_free, n_hit, normal_img, len(offsets))
             rg = image[0][np.maximum(row, 0), np.maximum(col, 0)]
             near_winner = np.abs(r - rg) <= p.grow_tau0 + p.grow_rel * r
             joined = active & ~moving & grown[np.maximum(row, 0), np.maximum(col, 0)] & near_winner
@@ -140,12 +140,15 @@ class GeometricDetector:
         n_free: np.ndarray,
         n_hit: np.ndarray,
         normal_img: np.ndarray,
+        n_neighbours: int,
     ) -> np.ndarray:
         p = self.params
+        # "seen occupied, never seen through" needs grow_max_hits scans, or half of them in a short sequence
+        max_hits = min(p.grow_max_hits, max(2, -(-n_neighbours // 2)))
         win = index >= 0
         idx = np.where(win, index, 0)
         seeds = win & moving[idx]
-        confirmed_static = win & (n_free[idx] == 0) & (n_hit[idx] >= p.grow_max_hits) & (p.grow_max_hits > 0)
+        confirmed_static = win & (n_free[idx] == 0) & (n_hit[idx] >= max_hits) & (p.grow_max_hits > 0)
         level = np.abs(np.nan_to_num(normal_img[..., 2])) > p.ground_normal_z
         blocked = confirmed_static | level | ~win
         return grow_region(image[0], seeds, blocked, tau0=p.grow_tau0, rel=p.grow_rel, steps=p.grow_steps)

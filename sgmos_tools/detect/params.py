@@ -36,7 +36,8 @@ class GeometricParams:
     grow_tau0: float = 0.15
     grow_rel: float = 0.02
     grow_steps: int = 20  # at most this many pixels away from a seed (0: unbounded)
-    grow_max_hits: int = 10  # never grow into pixels seen occupied this often with no free evidence (0: no limit)
+    grow_max_hits: int = 10  # never grow into pixels this many scans (at most half of them) saw occupied and none
+    # saw through (0: no limit)
     ground_normal_z: float = 0.9  # pixels with |normal z| above this (level surfaces) are not grown into
 
     def __post_init__(self) -> None:
