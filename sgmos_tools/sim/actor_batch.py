@@ -46,6 +46,13 @@ class ActorBatch:
             xy[k], heading[k] = a.trajectory.xy_heading(times)
         return xy, heading
 
+    def states_at(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """States at (t - h, t, t + h) for each of ``times``: (xy (A, n, 3, 2), heading (A, n, 3))."""
+        h = MOVING_WINDOW / 2.0
+        t3 = np.stack([times - h, times, times + h], axis=1).reshape(-1)
+        xy, heading = self._states(t3)
+        return xy.reshape(len(self.actors), times.size, 3, 2), heading.reshape(len(self.actors), times.size, 3)
+
     def states(self, t: float, scan: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """States at (t - h, t, t + h), h half the moving window; cached in chunks of scans when ``scan`` is given
         (elementwise maths: the same numbers as computing them one by one)."""
@@ -54,10 +61,7 @@ class ActorBatch:
             return self._states(np.asarray([t - h, t, t + h]))
         c = scan // CHUNK
         if self._chunk is None or self._chunk[0] != c:
-            stamps = np.arange(c * CHUNK, (c + 1) * CHUNK) / self.rate
-            times = np.stack([stamps - h, stamps, stamps + h], axis=1).reshape(-1)
-            xy, heading = self._states(times)
-            self._chunk = (c, xy.reshape(len(self.actors), CHUNK, 3, 2), heading.reshape(len(self.actors), CHUNK, 3))
+            self._chunk = (c, *self.states_at(np.arange(c * CHUNK, (c + 1) * CHUNK) / self.rate))
         k = scan - c * CHUNK
         return self._chunk[1][:, k], self._chunk[2][:, k]
 
@@ -69,10 +73,12 @@ class ActorBatch:
         sensor_pitch: np.ndarray,
         reach: float,
         scan: int | None = None,
+        state: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(world vertices, raw label per triangle, albedo per triangle, (W, H) mask of the rays that may hit an
-        actor) at t, seen from the sensor at ``pose``; ``sensor_pitch`` holds the H beam elevations (radians)."""
-        xy, heading = self.states(t, scan)
+        actor) at t, seen from the sensor at ``pose``; ``sensor_pitch`` holds the H beam elevations (radians).
+        ``state``: the actors' states from :meth:`states_at` when already computed."""
+        xy, heading = self.states(t, scan) if state is None else state
         T = poses_from(xy[:, 1], heading[:, 1], 0.0)
         T[:, 2, 3] = self.z
         moving = np.hypot(*(xy[:, 2] - xy[:, 0]).T) > MOVING_MIN_DISPLACEMENT

@@ -147,14 +147,16 @@ class Simulator:
         prim = np.where(np.isfinite(t_hit), prim, 0)
         return t_hit, self._static_labels[prim], self.scene.static.albedo[prim], normal
 
-    def _cast_actors(self, rays, hits, t: float, pose: np.ndarray, col0: int, scan: int | None) -> None:
+    def _cast_actors(self, rays, hits, t: float, pose: np.ndarray, col0: int, scan: int | None, state=None) -> None:
         """Replace ``hits`` (of rays of consecutive columns from ``col0``) where an actor at time t is closer."""
         import open3d as o3d
 
         if not self._actors.triangles.shape[0]:
             return
         t_hit, labels, albedo, normal = hits
-        verts, dyn_labels, dyn_albedo, mask = self._actors.posed(t, pose, self.sensor.W, self._pitch, self._reach, scan)
+        verts, dyn_labels, dyn_albedo, mask = self._actors.posed(
+            t, pose, self.sensor.W, self._pitch, self._reach, scan, state
+        )
         sel = np.nonzero(mask[col0 : col0 + rays.shape[0] // self.sensor.H].reshape(-1))[0]
         if not sel.size:
             return
@@ -189,11 +191,13 @@ class Simulator:
             make_rays_sweep(local, np.ascontiguousarray(Ts[:, :3, :3]), np.ascontiguousarray(Ts[:, :3, 3]), H, rays)
             hits = self._cast_static(rays)
             per = W // self.slices
+            t_mid = stamp + col_time.reshape(self.slices, per).mean(axis=1)
+            xy, heading = self._actors.states_at(t_mid)
             for k in range(self.slices):
                 rs = slice(k * per * H, (k + 1) * per * H)
                 part = tuple(h[rs] for h in hits)  # views: the actors' hits are written into ``hits``
-                t_mid = stamp + float(col_time[k * per : (k + 1) * per].mean())
-                self._cast_actors(rays[rs], part, t_mid, Ts[k * per + per // 2], k * per, None)
+                state = (xy[:, k], heading[:, k])
+                self._cast_actors(rays[rs], part, float(t_mid[k]), Ts[k * per + per // 2], k * per, None, state)
             ray_time = np.repeat(col_time, H)
         return self._finish(i, stamp, world, *hits, rays, ray_time)
 
