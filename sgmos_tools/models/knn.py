@@ -11,6 +11,7 @@ so class 0 never comes out. Points are processed in chunks so memory stays bound
 from __future__ import annotations
 
 import torch
+from torch.nn import functional as F  # noqa: N812 (the usual torch alias)
 
 CHUNK = 1 << 16
 
@@ -20,6 +21,16 @@ def gaussian_window(size: int, sigma: float, device: torch.device | str = "cpu")
     ax = torch.arange(size, dtype=torch.float64, device=device) - (size - 1) / 2
     g = torch.exp(-(ax[:, None] ** 2 + ax[None, :] ** 2) / (2 * sigma * sigma))
     return (g / g.sum()).reshape(-1)
+
+
+def _windows(image: torch.Tensor, half: int, fill: float) -> torch.Tensor:
+    """(H * W, (2 half + 1)^2) values around every pixel, row-major; rows beyond the image are ``fill``,
+    columns wrap around (the image spans 360 degrees)."""
+    H, W = image.shape
+    padded = F.pad(image[None, None].float(), (0, 0, half, half), value=fill)[0, 0].to(image.dtype)
+    padded = torch.cat([padded[:, W - half :], padded, padded[:, :half]], dim=1)
+    size = 2 * half + 1
+    return padded.unfold(0, size, 1).unfold(1, size, 1).reshape(H * W, size * size)
 
 
 def _k_smallest(dist: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor]:
@@ -60,17 +71,21 @@ def knn_vote(
         raise ValueError(f"k must be in 1..{size * size}, got {k}")
     if n_classes < 2:
         raise ValueError("need at least 2 classes (0 is never predicted)")
-    H, W = range_image.shape
+    if range_image.ndim != 2 or pred.shape != range_image.shape:
+        raise ValueError(
+            f"range_image and pred must be (H, W) alike, got {tuple(range_image.shape)}, {tuple(pred.shape)}"
+        )
+    W = range_image.shape[1]
     dev = range_image.device
-    rng = range_image.to(torch.float32).reshape(-1)
-    rng = torch.where(rng > 0, rng, torch.full_like(rng, torch.inf))
-    cls = pred.to(device=dev, dtype=torch.long).reshape(-1).clamp(0, n_classes - 1)
     half = size // 2
-    d = torch.arange(-half, half + 1, device=dev)
-    dr = d.repeat_interleave(size)
-    dc = d.repeat(size)
+    rng = range_image.to(torch.float32)
+    rng = torch.where(rng > 0, rng, torch.inf)
+    cls = pred.to(device=dev).clamp(0, n_classes - 1).to(torch.uint8 if n_classes <= 256 else torch.long)
+    # every pixel's S x S neighbourhood, once per image: (H * W, S * S) ranges and classes
+    nr_pix = _windows(rng, half, torch.inf)
+    nc_pix = _windows(cls, half, 0)
     centre = (size * size) // 2
-    weight = (1.0 - gaussian_window(size, sigma, dev)).to(torch.float32)
+    weight = (1.0 - gaussian_window(size, sigma, dev)).to(torch.float32)  # > 0, so inf stays inf
     point_range = point_range.to(device=dev, dtype=torch.float32)
     row = row.to(device=dev, dtype=torch.long)
     col = col.to(device=dev, dtype=torch.long)
@@ -79,19 +94,15 @@ def knn_vote(
     for s in range(0, n, chunk):
         r, c, pr = row[s : s + chunk], col[s : s + chunk], point_range[s : s + chunk]
         ok = r >= 0
-        rr = r[:, None] + dr[None, :]
-        cc = (c[:, None] + dc[None, :]) % W
-        inside = (rr >= 0) & (rr < H)
-        flat = rr.clamp(0, H - 1) * W + cc
-        nr = torch.where(inside, rng[flat], torch.inf)
+        flat = torch.where(ok, r * W + c, 0)
+        nr = nr_pix[flat]
         nr[:, centre] = pr
-        dist = (nr - pr[:, None]).abs() * weight[None, :]
-        dist = torch.where(torch.isfinite(nr), dist, torch.inf)
+        dist = (nr - pr[:, None]).abs_().mul_(weight)  # empty neighbours: inf
         dist_k, pick = _k_smallest(dist, k)
         votes = torch.isfinite(dist_k)
         if cutoff > 0:
             votes &= dist_k <= cutoff
-        voted = torch.gather(cls[flat], 1, pick)
+        voted = torch.gather(nc_pix[flat], 1, pick).long()
         counts = torch.zeros(r.shape[0], n_classes, dtype=torch.float32, device=dev)
         counts.scatter_add_(1, voted, votes.to(torch.float32))
         best = counts[:, 1:].argmax(dim=1) + 1
