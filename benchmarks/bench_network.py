@@ -26,7 +26,7 @@ import torch
 from sgmos_tools import get_sensor, project
 from sgmos_tools.geometry import relative_pose
 from sgmos_tools.io.kitti import calib_tr, camera_to_lidar, read_bin, read_calib, read_poses
-from sgmos_tools.models.asa import asa
+from sgmos_tools.models.asa import asa, asa_targets
 from sgmos_tools.models.knn import knn_vote
 from sgmos_tools.models.sgmos import SGMOS
 from sgmos_tools.projection.spherical import numpy_pixel
@@ -100,6 +100,13 @@ def bench_size(W: int, device: torch.device, warmup: int, repeats: int, width: i
         rimg = ranges[0, 0, 0]
         out["knn_ms"] = timed(lambda: knn_vote(rimg, pred, pr, row, col), device, warmup, repeats)
         out["network_total_ms"] = timed(lambda: model(ranges, rel), device, max(1, warmup // 2), repeats)
+        if device.type != "cpu":  # the determinism claim: the device gives the CPU's ASA targets and kNN votes
+            on_dev = asa_targets(prev[:, 1:4], valid, rel[:, 0], sensor).cpu()
+            on_cpu = asa_targets(prev[:, 1:4].cpu(), valid.cpu(), rel[:, 0].cpu(), sensor)
+            out["asa_targets_equal_cpu"] = bool(torch.equal(on_dev, on_cpu))
+            out["asa_targets_differing"] = int((on_dev != on_cpu).sum())
+            votes = knn_vote(rimg.cpu(), pred.cpu(), pr.cpu(), row.cpu(), col.cpu())
+            out["knn_equal_cpu"] = bool(torch.equal(knn_vote(rimg, pred, pr, row, col).cpu(), votes))
     out["points"] = int(pts[0].shape[0])
     cur_range = proj[0].image[0]
     out["lmnet_residual_numpy_ms"] = timed(lambda: lmnet_residual(cur_range, pts[1], T10, sensor), torch.device("cpu"),
@@ -133,6 +140,10 @@ def main() -> None:
     for r in rows:
         cells = " | ".join(f"{r[k][0]:.0f} / {r[k][1]:.0f} / {r[k][2]:.0f}" for k in keys)
         print(f"| {r['H']}x{r['W']} | {cells} | {r['loadavg_1min']:.1f} |")
+    for r in rows:
+        if "asa_targets_equal_cpu" in r:
+            print(f"{r['H']}x{r['W']}: ASA targets equal to the CPU's: {r['asa_targets_equal_cpu']} "
+                  f"({r['asa_targets_differing']} differ); kNN votes equal: {r['knn_equal_cpu']}")  # fmt: skip
 
 
 if __name__ == "__main__":
