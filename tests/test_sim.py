@@ -197,3 +197,15 @@ def test_culling_rays_for_actors_changes_nothing(scene):
         a, b = culled.render_frame(i), full.render_frame(i)
         np.testing.assert_array_equal(a.points, b.points)
         np.testing.assert_array_equal(a.labels, b.labels)
+
+
+def test_a_car_waiting_behind_the_ego_is_static_while_it_waits(scene, exact):
+    car = next(a for a in scene.actors if a.kind == "car" and a.motion == "stop-and-go")
+    frames = np.arange(0, 120)
+    moving = np.array([car.moving(i / 10) for i in frames])
+    assert moving.any() and not moving.all()
+    for i in (frames[~moving][len(frames[~moving]) // 2], frames[moving][0]):
+        f = exact.render_frame(int(i))
+        sem = f.labels[(f.labels >> 16) == car.instance] & 0xFFFF
+        assert sem.size > 50
+        assert set(sem.tolist()) == ({252} if moving[i] else {10})

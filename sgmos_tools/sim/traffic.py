@@ -1,7 +1,8 @@
 """Who moves where: the ego vehicle's drive around a block and the cars, cyclists and pedestrians around it.
 
 Everything is placed along the ego's loop so that moving objects are in view in most scans: cars ahead of and
-behind the ego in its lane (stopping at a stop line with it), oncoming cars and cyclists in the other lane,
+behind the ego in its lane (the one behind waits with the ego at the stop line), oncoming cars and cyclists in
+the other lane,
 cyclists the ego overtakes, walkers on both sidewalks (walking, slow at ~0.5 m/s, stop-and-go, standing) and
 pedestrians crossing in front of the ego, timed so that no actor ever occupies the ego's lane when a car of the
 ego's lane arrives.
@@ -55,7 +56,7 @@ def build_traffic(
     follow = drive_profile(ego_lane, s0=-g_ego.uniform(13, 18), v0=7.0, cruise=11.0, duration=horizon,
                            stops=(stop_line,), leader=ego_p, dt=DT)  # fmt: skip
     chain = [lead2, lead1, ego_p, follow]
-    for prof, motion in ((lead2, "stop-and-go"), (lead1, "follow"), (follow, "follow")):
+    for prof, motion in ((lead2, "ahead"), (lead1, "ahead"), (follow, "stop-and-go")):
         add("car", Trajectory(ego_lane, prof), motion, g_ego)
     ego = Trajectory(ego_lane, ego_p)
 
