@@ -2,10 +2,9 @@
 
 Everything is placed along the ego's loop so that moving objects are in view in most scans: cars ahead of and
 behind the ego in its lane (the one behind waits with the ego at the stop line), oncoming cars and cyclists in
-the other lane,
-cyclists the ego overtakes, walkers on both sidewalks (walking, slow at ~0.5 m/s, stop-and-go, standing) and
-pedestrians crossing in front of the ego, timed so that no actor ever occupies the ego's lane when a car of the
-ego's lane arrives.
+the other lane, cyclists the ego overtakes, walkers on both sidewalks (walking, slow at ~0.5 m/s, stop-and-go,
+standing) and pedestrians crossing in front of the ego, timed so that no actor ever occupies the ego's lane when
+a car of the ego's lane arrives.
 """
 
 from __future__ import annotations
