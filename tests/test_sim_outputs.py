@@ -133,6 +133,19 @@ def test_resume_and_parameter_change(tmp_path):
     assert write_sequence(out, frames=2, sensor=SENSOR, seed=5, force=True)["skipped"] == 0
 
 
+def test_an_interrupted_run_resumes_with_the_same_bytes(tmp_path):
+    def stop_after_two(i: int) -> None:
+        if i == 1:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        write_sequence(tmp_path / "a", frames=4, sensor=SENSOR, seed=0, on_frame=stop_after_two)
+    assert not (tmp_path / "a/sequences/00/poses.txt").exists()
+    assert write_sequence(tmp_path / "a", frames=4, sensor=SENSOR, seed=0)["skipped"] == 2
+    write_sequence(tmp_path / "b", frames=4, sensor=SENSOR, seed=0)
+    assert _digest(tmp_path / "a") == _digest(tmp_path / "b")
+
+
 def test_cli_simulate_writes_a_sequence_and_rejects_bad_options(tmp_path):
     from sgmos_tools.cli.main import app
 

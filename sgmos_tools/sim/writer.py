@@ -90,7 +90,8 @@ class KittiSequenceWriter:
             for sub, ext in (("velodyne", ".bin"), ("labels", ".label")):
                 for f in (self.dir / sub).glob(f"*{ext}"):
                     f.unlink()
-            (self.dir / "sim.json").unlink(missing_ok=True)
+            # the parameters first, so that an interrupted run resumes; the scene follows when complete
+            self._write_meta({"params": self.params, "complete": False})
 
     def _files(self, i: int) -> tuple[Path, Path]:
         return self.dir / "velodyne" / f"{i:06d}.bin", self.dir / "labels" / f"{i:06d}.label"
@@ -107,9 +108,11 @@ class KittiSequenceWriter:
         write_poses(self.dir / "poses.txt", lidar_to_camera(poses, TR))
         write_calib(self.dir / "calib.txt", calib())
         write_times(self.dir / "times.txt", stamps)
-        doc = {"params": self.params, "scene": scene}
-        atomic_write_text(self.dir / "sim.json", json.dumps(doc, indent=1, sort_keys=True) + "\n")
+        self._write_meta({"params": self.params, "complete": True, "scene": scene})
         return self.dir
+
+    def _write_meta(self, doc: dict[str, Any]) -> None:
+        atomic_write_text(self.dir / "sim.json", json.dumps(doc, indent=1, sort_keys=True) + "\n")
 
 
 def write_sequence(
