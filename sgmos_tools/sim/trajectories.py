@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 # The moving rule: an actor counts as moving in a scan when it travels more than MOVING_MIN_DISPLACEMENT metres
@@ -195,25 +196,27 @@ def drive_profile(
     """A driver: cruise speed, slow through turns, halt at stop lines (arc length, seconds), keep distance to a
     leader on the same path. Integrated with limited acceleration (1.5 m/s^2) and braking (4 m/s^2)."""
     n = math.ceil(duration / dt) + 2
-    corners = path.turn_centres()
-    L = path.length
-    lead = leader.at(np.arange(n) * dt) if leader is not None else None
+    lead = leader.at(np.arange(n) * dt) if leader is not None else np.zeros(0)
+    stop_s = np.array([st[0] for st in stops], dtype=np.float64)
+    stop_dwell = np.array([st[1] for st in stops], dtype=np.float64)
+    out = _drive(n, dt, s0, v0, cruise, corner_speed, path.turn_centres(), path.length, path.closed,
+                 stop_s, stop_dwell, lead, spacing)  # fmt: skip
+    return SpeedProfile(out, dt)
+
+
+@numba.njit(cache=True)
+def _drive(n, dt, s0, v0, cruise, corner_speed, corners, L, closed, stop_s, stop_dwell, lead, spacing):
+    """The integration loop of :func:`drive_profile` (compiled: scenes build in a fraction of a second)."""
     out = np.empty(n)
     s, v = s0, v0
     hold_until = -1.0
-    done: set[tuple[int, int]] = set()
-
-    def ahead(target: float) -> float:
-        if not path.closed:
-            return target - s
-        return (target - s + L / 2.0) % L - L / 2.0
-
+    done_lap = np.full(stop_s.size, -(2**62), dtype=np.int64)  # the last lap each stop line was served
     for k in range(n):
         t = k * dt
         out[k] = s
         vt = cruise
         for c in corners:
-            d = ahead(float(c))
+            d = ((c - s + L / 2.0) % L - L / 2.0) if closed else c - s
             if -6.0 <= d <= 6.0:
                 vt = min(vt, corner_speed)
             elif d > 6.0:
@@ -221,23 +224,24 @@ def drive_profile(
         if t < hold_until:
             vt = 0.0
         else:
-            for j, (ss, dwell) in enumerate(stops):
-                d = ahead(ss)
-                key = (j, round((s - ss) / L) if path.closed else 0)
-                if key in done or d < -1.0 or d > 60.0:
+            for j in range(stop_s.size):
+                ss = stop_s[j]
+                d = ((ss - s + L / 2.0) % L - L / 2.0) if closed else ss - s
+                lap = np.int64(np.round((s - ss) / L)) if closed else np.int64(0)
+                if done_lap[j] == lap or d < -1.0 or d > 60.0:
                     continue
                 vt = min(vt, math.sqrt(2.0 * 2.0 * max(d - 0.6, 0.0)))
                 if d < 1.2 and (v < 0.5 or d < 0.3):
-                    hold_until = t + dwell
-                    done.add(key)
+                    hold_until = t + stop_dwell[j]
+                    done_lap[j] = lap
                     vt = 0.0
-        if lead is not None:
-            gap = float(lead[k]) - s - spacing
+        if lead.size:
+            gap = lead[k] - s - spacing
             vt = min(vt, max(gap, 0.0) / 1.2)
         a = min(max((vt - v) / 0.5, -4.0), 1.5)
         v = max(v + a * dt, 0.0)
         s += v * dt
-    return SpeedProfile(out, dt)
+    return out
 
 
 @dataclass
