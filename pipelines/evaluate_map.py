@@ -67,7 +67,7 @@ def evaluate_map(
     lo = min_range or 0.0
     hi = max_range if max_range is not None else np.inf
 
-    scorer = MapScorer(map_xyz, radius)
+    scorer = MapScorer(map_xyz, radius, voxel=float(meta.get("voxel") or 0.0))
     with progress.task("evaluate-map", total=len(sel)) as bar:
         for i in sel:
             scorer.add(*_gt_scan(store, i, lo, hi))

@@ -10,7 +10,9 @@ The radius rule also counts a moving point as kept when a *static* point lies wi
 road, a foot on the pavement, a pedestrian who stood still in other scans), so even a perfect map scores DA < 100.
 Hence also: every map point is credited to its nearest ground-truth point (within the radius); ``ghost_map_points``
 are the map points whose nearest ground-truth point is dynamic (ties go to static), and ``DA_nn`` is the share of
-dynamic points no map point is credited to. This needs a second pass over the static points, for the few map points
+dynamic points no map point is credited to. A voxelised map's point is the mean of its voxel's points and may lie
+up to half a voxel diagonal from them, so there a map point is credited to the dynamic point only when it is nearer
+by more than that slack (exact attribution for raw maps, slack 0). This needs a second pass over the static points, for the few map points
 near a dynamic one only.
 """
 
@@ -32,9 +34,10 @@ class MapScorer:
     Pass 1: ``add`` every scan. Then, when ``needs_second_pass``, ``add_static`` every scan's static points again.
     """
 
-    def __init__(self, map_xyz: np.ndarray, radius: float = BENCHMARK_RADIUS) -> None:
+    def __init__(self, map_xyz: np.ndarray, radius: float = BENCHMARK_RADIUS, voxel: float = 0.0) -> None:
         self.map_xyz = np.asarray(map_xyz, dtype=np.float64).reshape(-1, 3)
         self.radius = float(radius)
+        self.slack = 0.5 * math.sqrt(3.0) * float(voxel or 0.0)  # a voxel mean's largest offset from its points
         self._index = RadiusIndex(self.map_xyz, self.radius)
         self.static = self.static_kept = self.dynamic = self.dynamic_kept = 0
         self._dynamic_parts: list[np.ndarray] = []
@@ -102,7 +105,10 @@ class MapScorer:
             ha = 2 * sa * da / (sa + da) if sa + da > 0 else 0.0
         if self._cand is None:
             self._candidates()
-        ghost = self._d_dyn < self._d_static if self._cand is not None and self._cand.size else np.zeros(0, bool)
+        if self._cand is not None and self._cand.size:
+            ghost = np.sqrt(self._d_dyn) + self.slack < np.sqrt(self._d_static)
+        else:
+            ghost = np.zeros(0, bool)
         credited = np.unique(self._i_dyn[ghost]).size if ghost.size else 0
         da_nn = 100.0 * (self.dynamic - credited) / self.dynamic if self.dynamic else None
         return {

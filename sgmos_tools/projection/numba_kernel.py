@@ -13,6 +13,10 @@ import numpy as np
 
 from .spherical import make_spherical_pixel, scalar_ops
 
+# OpenMP first: an old TBB found beside numba is otherwise tried first, and warns, on every process start.
+if numba.config.THREADING_LAYER == "default":
+    numba.config.THREADING_LAYER_PRIORITY = ["omp", "tbb", "workqueue"]
+
 # Builtin math functions numba knows; the small Python helpers are jitted here.
 _ops = tuple(numba.njit(cache=True)(f) if isinstance(f, types.FunctionType) else f for f in scalar_ops())
 _pixel = numba.njit(cache=True)(make_spherical_pixel(*_ops))
