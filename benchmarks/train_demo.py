@@ -3,7 +3,8 @@
 1. render training, validation and held-out test sequences from the simulator (different seeds, so different towns
    and traffic),
 2. train the semantic module on the 20-class labels (--stage semantic),
-3. train the MOS module with the semantic module frozen (--stage mos --init),
+3. train the MOS module with the semantic module frozen (--stage mos --init), then continue (--resume) with two
+   more training sequences,
 4. segment the held-out sequence with the checkpoint and evaluate it (point-level moving IoU after the kNN vote).
 
     python benchmarks/train_demo.py --work out/demo --out sgmos_tools/assets/sgmos-demo-hdl64-512.pt
@@ -17,6 +18,19 @@ import argparse
 import json
 import time
 from pathlib import Path
+from typing import Any
+
+
+def run_stage(stores: list[Path], ckpt: Path, **kw: Any) -> Any:
+    """One training stage, resumed from its state file when an earlier run got that far (so a rerun of the script
+    continues where it stopped, and a finished stage is not trained again)."""
+    from sgmos_tools.pipelines.train import state_path_for, train
+
+    state = state_path_for(ckpt)
+    if state.is_file():
+        kw.pop("init", None)
+        return train(stores, ckpt, resume=state, **kw)
+    return train(stores, ckpt, **kw)
 
 
 def record_simulation(src: Path, dst: Path, args: argparse.Namespace) -> None:
@@ -26,7 +40,7 @@ def record_simulation(src: Path, dst: Path, args: argparse.Namespace) -> None:
     model, meta = load_checkpoint(src)
     sim = {
         "sensor": args.sensor,
-        "train_seeds": args.train_seeds,
+        "train_seeds": args.train_seeds + list(args.more_seeds),
         "frames": args.frames,
         "val_seed": args.val_seed,
         "test_seed": args.test_seed,
@@ -44,6 +58,8 @@ def main() -> None:
     ap.add_argument("--work", type=Path, default=Path("out/demo"))
     ap.add_argument("--out", type=Path, default=Path("out/demo/sgmos-demo-hdl64-512.pt"))
     ap.add_argument("--train-seeds", type=int, nargs="+", default=[1, 2, 3])
+    ap.add_argument("--more-seeds", type=int, nargs="*", default=[4, 5], help="sequences added for phase 2")
+    ap.add_argument("--more-epochs", type=int, default=10, help="MOS epochs of phase 2 (all training seeds)")
     ap.add_argument("--val-seed", type=int, default=11)
     ap.add_argument("--test-seed", type=int, default=21)
     ap.add_argument("--frames", type=int, default=40, help="scans per training sequence")
@@ -65,7 +81,6 @@ def main() -> None:
     from sgmos_tools.pipelines.evaluate import evaluate_predictions
     from sgmos_tools.pipelines.progress import RichProgress
     from sgmos_tools.pipelines.segment import segment_store
-    from sgmos_tools.pipelines.train import train
 
     from sgmos_tools.training.simdata import simulated_store
 
@@ -92,7 +107,7 @@ def main() -> None:
     }
     sem_ckpt = work / "semantic.pt"
     t1 = time.perf_counter()
-    sem = train(
+    sem = run_stage(
         train_stores,
         sem_ckpt,
         val=val.root,
@@ -104,7 +119,15 @@ def main() -> None:
     t_sem = time.perf_counter() - t1
     t2 = time.perf_counter()
     mos_ckpt = work / "mos.pt"
-    mos = train(train_stores, mos_ckpt, val=val.root, epochs=args.epochs, stage="mos", init=sem_ckpt, **common)
+    mos = run_stage(train_stores, mos_ckpt, val=val.root, epochs=args.epochs, stage="mos", init=sem_ckpt, **common)
+    if args.more_seeds and args.more_epochs:
+        more = [
+            simulated_store(work / f"train-{s}", seed=s, frames=args.frames, sensor=args.sensor).root
+            for s in args.more_seeds
+        ]
+        mos = run_stage(
+            train_stores + more, mos_ckpt, val=val.root, epochs=args.epochs + args.more_epochs, stage="mos", **common
+        )
     t_mos = time.perf_counter() - t2
     args.out.parent.mkdir(parents=True, exist_ok=True)
     record_simulation(mos_ckpt, args.out, args)
@@ -118,12 +141,12 @@ def main() -> None:
         "checkpoint_bytes": args.out.stat().st_size,
         "sensor": args.sensor,
         "width": args.width,
-        "train": {"seeds": args.train_seeds, "frames": args.frames},
+        "train": {"seeds": args.train_seeds, "more_seeds": args.more_seeds, "frames": args.frames},
         "val": {"seed": args.val_seed, "frames": args.val_frames},
         "test": {"seed": args.test_seed, "frames": args.test_frames},
         "semantic": {"epochs": args.semantic_epochs, "best_val_miou_pixel": sem.best_val, "seconds": round(t_sem)},
         "mos": {
-            "epochs": args.epochs,
+            "epochs": args.epochs + (args.more_epochs if args.more_seeds else 0),
             "best_val_iou_moving": mos.best_val,
             "best_epoch": mos.best_epoch,
             "history": mos.history,

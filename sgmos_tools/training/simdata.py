@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import StoreError
 from ..projection import project
 from ..sensors import Sensor, get_sensor
 from ..store import ScanRecord, SequenceStore, StoreWriter, open_store
@@ -18,15 +19,20 @@ def simulated_store(
 ) -> SequenceStore:
     """Render ``frames`` scans of the simulated town of ``seed`` into a store at ``out`` (reused when complete)."""
     from ..sim import Simulator, build_scene
+    from ..store import params_digest
 
     sens = get_sensor(sensor)
     params = {"source": f"sgmos_tools.sim seed {seed}", "frames": frames}
-    writer = StoreWriter(out, sensor=sens, params=params, force=force)
-    if writer.resumed and (Path(out) / "poses.npy").is_file():
+    if not force and (Path(out) / "manifest.json").is_file():
         try:
-            return open_store(out)
-        except Exception:  # an interrupted earlier run: finish it below
-            pass
+            done = open_store(out)
+        except StoreError:  # interrupted or foreign: StoreWriter below resumes or refuses
+            done = None
+        if done is not None and done.manifest.get("params_digest") == params_digest(
+            {"sensor": sens.to_dict(), **params}
+        ):
+            return done
+    writer = StoreWriter(out, sensor=sens, params=params, force=force)
     sim = Simulator(build_scene(seed, duration=frames / 10.0), sens)
     records, poses, times = [], [], []
     for i in range(frames):
