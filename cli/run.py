@@ -35,8 +35,9 @@ def run(
     frames: Annotated[str | None, typer.Option(help="Only scans A:B (Python slice of the scan list).")] = None,
     voxel: Annotated[float, typer.Option(help="Map voxel size in metres (0: raw resolution).")] = 0.1,
     dilate: Annotated[
-        float, typer.Option(help="Also drop static-labelled points within this many metres of a moving one.")
-    ] = 0.0,
+        float,
+        typer.Option(help="Also drop static-labelled points within this many metres of a moving one (0: off)."),
+    ] = 0.3,
     no_map: Annotated[bool, typer.Option("--no-map", help="Stop after the predictions.")] = False,
     geo: Annotated[
         list[str] | None,

@@ -159,7 +159,7 @@ def run_all(
     frames: str | None = None,
     workers: int = 1,
     voxel: float = 0.1,
-    dilate: float = 0.0,
+    dilate: float = 0.3,
     map: bool = True,
     device: str = "auto",
     batch: int = 4,
