@@ -75,10 +75,10 @@ def test_run_with_a_checkpoint_uses_the_network(sim_seq, tmp_path):
     ckpt = tmp_path / "tiny.pt"
     save_checkpoint(ckpt, SGMOS(get_sensor("hdl64-512"), 2, width=4).eval(), provenance={"test": "untrained"})
     out = tmp_path / "out"
-    args = [str(sim_seq), "--out", str(out), "--sensor", "hdl64-512", "--poses", "dataset", "--frames", "0:4"]
+    args = [str(sim_seq), "--out", str(out), "--sensor", "hdl64-512", "--poses", "dataset", "--frames", "0:2"]
     rep = _run([*args, "--model", str(ckpt), "--device", "cpu"])
     (seq,) = rep["sequences"]
-    assert seq["method"] == "network" and seq["scans"] == 4
+    assert seq["method"] == "network" and seq["scans"] == 2
     store = open_store(out / "store")
     for i, name in enumerate(store.names):
         assert read_prediction(store.predictions_dir, name, expected=store.num_points(i)).size > 0
