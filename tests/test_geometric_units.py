@@ -138,3 +138,24 @@ def test_command_line_overrides_are_typed_and_checked():
     for bad in (["nearr=3"], ["near"], ["near=x"], ["grow=maybe"]):
         with pytest.raises(ConfigError):
             parse_overrides(bad)
+
+
+def test_pose_refinement_recovers_a_perturbed_pose():
+    from sgmos_tools.detect.refine import coarse_image, refine_pose
+    from sgmos_tools.sim import Simulator, build_scene
+
+    sensor = get_sensor("hdl64")
+    points, _, _ = Simulator(build_scene(seed=0), "hdl64").render(5)
+    image, coarse_sensor = coarse_image(project(points, sensor).image, sensor)
+    assert coarse_sensor.W == 512 and image.shape == (5, 64, 512)
+    xyz = points[:, :3].astype(np.float64)
+    r = np.linalg.norm(xyz, axis=1)
+    xyz = xyz[(r > 2.5) & (r < 60)][::20]
+    a = np.radians(0.5)
+    wrong = np.eye(4)
+    wrong[:2, :2] = [[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]]
+    wrong[:3, 3] = [0.4, -0.15, 0.05]
+    fixed, inliers = refine_pose(xyz, wrong, image, range_image_normals(image), coarse_sensor)
+    assert inliers > 1000
+    assert np.linalg.norm(fixed[:3, 3]) < 0.03
+    assert np.abs(fixed[:3, :3] - np.eye(3)).max() < np.radians(0.1)

@@ -11,12 +11,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..geometry import relative_pose
+from ..geometry import invert, relative_pose
 from ..labels import MOS_MOVING, MOS_STATIC
+from ..sensors import Sensor
 from ..store import SequenceStore
 from .grow import grow_region
 from .normals import range_image_normals
 from .params import GeometricParams, neighbours
+from .refine import coarse_image, refine_pose
 from .visibility import FREE, HIT, classify
 
 
@@ -43,11 +45,50 @@ class Detection:
 class GeometricDetector:
     """Runs the visibility test of every scan of ``store`` against its neighbours; caches query range images."""
 
-    def __init__(self, store: SequenceStore, params: GeometricParams | None = None, *, cache: int = 160) -> None:
+    def __init__(self, store: SequenceStore, params: GeometricParams | None = None, *, cache: int = 128) -> None:
         self.store = store
         self.params = params or GeometricParams()
         self._cache: OrderedDict[int, np.ndarray] = OrderedDict()
+        self._coarse: OrderedDict[int, tuple[np.ndarray, np.ndarray, Sensor]] = OrderedDict()
         self._cache_size = max(cache, 1)
+        self._pairs: dict[tuple[int, int], np.ndarray] = {}  # (a, b), a < b -> refined T_b<-a
+
+    def coarse(self, i: int) -> tuple[np.ndarray, np.ndarray, Sensor]:
+        """Scan i's coarse range image, its normals and sensor, for pose refinement (LRU cache)."""
+        hit = self._coarse.get(i)
+        if hit is None:
+            img, sensor = coarse_image(self.store.range_image(i, mmap=True), self.store.sensor)
+            hit = (img, range_image_normals(img), sensor)
+            self._coarse[i] = hit
+            if len(self._coarse) > self._cache_size:
+                self._coarse.popitem(last=False)
+        else:
+            self._coarse.move_to_end(i)
+        return hit
+
+    def relative(self, t: int, j: int, sample: np.ndarray | None) -> np.ndarray:
+        """T_j<-t: from the store's poses, refined once per pair against j's range image when asked."""
+        T = relative_pose(self.store.pose(j), self.store.pose(t))
+        if sample is None or not self.params.refine_poses:
+            return T
+        key = (min(t, j), max(t, j))
+        if key not in self._pairs:
+            img, normals, sensor = self.coarse(j)
+            Tr, _ = refine_pose(sample, T, img, normals, sensor)
+            self._pairs[key] = Tr if t < j else invert(Tr)
+            if len(self._pairs) > 64 * self._cache_size:  # drop the oldest pairs of a long sequence
+                for k in list(self._pairs)[: len(self._pairs) // 2]:
+                    del self._pairs[k]
+        Tab = self._pairs[key]
+        return Tab if t < j else invert(Tab)
+
+    def refine_sample(self, xyz: np.ndarray, active: np.ndarray) -> np.ndarray | None:
+        """An evenly spread subset of the target's points for pose refinement (None when refinement is off)."""
+        if not self.params.refine_poses:
+            return None
+        idx = np.flatnonzero(active)
+        step = max(1, idx.size // max(self.params.refine_points, 1))
+        return xyz[idx[::step]]
 
     def ranges(self, i: int) -> np.ndarray:
         """(H, W) float32 ranges of scan i (-1 empty), from a small LRU cache."""
@@ -66,12 +107,13 @@ class GeometricDetector:
         p, store = self.params, self.store
         js = neighbours(t, len(store), p)
         out = np.zeros((len(js), xyz.shape[0]), dtype=np.int8)
+        sample = self.refine_sample(xyz, active)
         for k, j in enumerate(js):
             out[k] = classify(
                 xyz,
                 normals,
                 active,
-                relative_pose(store.pose(j), store.pose(t)),  # takes scan t's points into scan j's frame
+                self.relative(t, j, sample),  # takes scan t's points into scan j's frame
                 self.ranges(j),
                 store.sensor,
                 half_rows=p.window_rows,

@@ -32,6 +32,8 @@ class GeometricParams:
     min_free: int = 2  # vote: n_free >= min_free and n_free >= free_ratio * (n_free + n_hit)
     free_ratio: float = 0.5
     vote_from: tuple[int, ...] = (1, 5)  # also vote over only the scans at least this far apart (slow movers)
+    refine_poses: bool = True  # point-to-plane ICP of every pair of scans before the test (odometry error)
+    refine_points: int = 3000  # target points used for it
     grow: bool = True  # region growing from moving seeds over connected pixels of similar range
     grow_tau0: float = 0.15
     grow_rel: float = 0.02
@@ -41,7 +43,8 @@ class GeometricParams:
     ground_normal_z: float = 0.9  # pixels with |normal z| above this (level surfaces) are not grown into
 
     def __post_init__(self) -> None:
-        ints = ("near", "far", "far_step", "window_rows", "window_cols", "min_free", "grow_steps", "grow_max_hits")
+        ints = ("near", "far", "far_step", "window_rows", "window_cols", "min_free", "grow_steps", "grow_max_hits",
+                "refine_points")  # fmt: skip
         for name in ints:
             if getattr(self, name) < 0:
                 raise ConfigError(f"geometric parameter {name} must be >= 0, got {getattr(self, name)}")
