@@ -1,9 +1,10 @@
 """Projection ms per HDL-64 scan: the numba kernel against the numpy reference, in one run.
 
-Also reports numba's compile time with a cold cache and the load time with a warm cache (each in a fresh
-process, since numba caches compiled kernels on disk).
+Reports min and median (the machine is shared and noisy), interleaved in one run with the kernel's libm-only path
+(fast=False: scalar atan2/asin per point, what the SIMD fast path replaced); and numba's compile time with a cold
+cache and the load time with a warm cache (each in a fresh process, since numba caches compiled kernels on disk).
 
-    python benchmarks/bench_projection.py [--repeat 20] [--sensor hdl64]
+    python benchmarks/bench_projection.py [--repeat 30] [--sensor hdl64]
 """
 
 from __future__ import annotations
@@ -44,27 +45,50 @@ def main() -> None:
 
     from sgmos_tools import get_sensor, project
     from sgmos_tools.io.kitti import read_bin
+    from sgmos_tools.projection import Projection, numba_kernel
 
     sensor = get_sensor(args.sensor)
     pts = read_bin(SCAN)
     with tempfile.TemporaryDirectory() as cache:
         cold = first_call_seconds(cache)
         warm = first_call_seconds(cache)
-    project(pts, sensor)  # compile / load in this process
-    t_numba, t_ref = [], []
+
+    def project_libm() -> Projection:
+        """project() with the kernel's libm-only path."""
+        H, W = sensor.H, sensor.W
+        image = np.zeros((5, H, W), dtype=np.float32)
+        image[0] = -1.0
+        index = np.full((H, W), -1, dtype=np.int32)
+        row, col = np.empty(len(pts), np.int32), np.empty(len(pts), np.int32)
+        lim = (sensor.fov_up_rad, sensor.fov_down_rad, H, W, float(sensor.min_range), float(sensor.max_range))
+        numba_kernel.project_kernel(pts, *lim, image, index, row, col, fast=False)
+        return Projection(image, index, row, col)
+
+    runs = {"numba kernel": lambda: project(pts, sensor), "numba, libm path": project_libm}
+    runs["numpy reference"] = lambda: reference_project(pts, sensor)
+    times: dict[str, list[float]] = {name: [] for name in runs}
+    results = {name: f() for name, f in runs.items()}  # compile / load in this process
     for _ in range(args.repeat):
-        t = time.perf_counter()
-        p = project(pts, sensor)
-        t_numba.append(time.perf_counter() - t)
-        t = time.perf_counter()
-        ref = reference_project(pts, sensor)
-        t_ref.append(time.perf_counter() - t)
-    assert np.array_equal(p.image, ref[0]), "backends disagree"
-    nb, rf = 1e3 * np.median(t_numba), 1e3 * np.median(t_ref)
+        for name, f in runs.items():  # interleaved, so load changes hit every variant alike
+            t = time.perf_counter()
+            f()
+            times[name].append(time.perf_counter() - t)
+    ref = results["numpy reference"]
+    for name in ("numba kernel", "numba, libm path"):
+        p = results[name]
+        same = [np.array_equal(a, b) for a, b in zip((p.image, p.index, p.row, p.col), ref, strict=True)]
+        assert all(same), f"{name} disagrees with the reference"
     print(f"scan: {pts.shape[0]} points, sensor {sensor.name} {sensor.H}x{sensor.W}, {os.cpu_count()} cores")
-    print(f"numba kernel     : {nb:7.2f} ms/scan (median of {args.repeat})")
-    print(f"numpy reference  : {rf:7.2f} ms/scan")
-    print(f"speed-up         : {rf / nb:7.1f} x")
+    print(f"{'ms/scan':18s}   min  median  (of {args.repeat})")
+    for name, ts in times.items():
+        print(f"{name:18s} {1e3 * min(ts):6.2f} {1e3 * np.median(ts):6.2f}")
+    rf = np.asarray(times["numpy reference"])
+    for name in ("numba kernel", "numba, libm path"):
+        nb = np.asarray(times[name])
+        print(
+            f"speed-up, {name:16s}: {rf.min() / nb.min():5.1f} x (min)  {np.median(rf) / np.median(nb):5.1f} x (median)"
+        )
+    print("the kernel runs on one thread (numba threads do not change it)")
     print(f"first call, cold numba cache (compile): {cold:.2f} s; warm cache (load): {warm:.2f} s")
 
 

@@ -1,16 +1,20 @@
 """The numba backend of the spherical projection: per scan, on the CPU, cached between runs.
 
-The per-point maths (the expensive part: sqrt, atan2, asin) runs in parallel over points; choosing each pixel's
-winner is a cheap serial pass, so the result does not depend on thread scheduling.
+Per point, spherical.py's formula runs with branch-free atan2/asin (numba_fast.py), so LLVM vectorises the loop;
+a point whose (v, u) lies within GUARD pixels of a pixel edge is recomputed with libm's atan2/asin, so every
+row/col equals the reference's floor. A serial pass then picks each pixel's winner (the closest point; ties go
+to the later point), so the result never depends on threads.
 """
 
 from __future__ import annotations
 
+import math
 import types
 
 import numba
 import numpy as np
 
+from .numba_fast import GUARD, fast_uv
 from .spherical import make_spherical_pixel, scalar_ops
 
 # OpenMP first: an old TBB found beside numba is otherwise tried first, and warns, on every process start.
@@ -21,9 +25,11 @@ if numba.config.THREADING_LAYER == "default":
 _ops = tuple(numba.njit(cache=True)(f) if isinstance(f, types.FunctionType) else f for f in scalar_ops())
 _pixel = numba.njit(cache=True)(make_spherical_pixel(*_ops))
 
+_NEAR_EDGE = -2  # row marker of a point the fast pass leaves to libm
 
-@numba.njit(cache=True, parallel=True, error_model="numpy")
-def _pixels(
+
+@numba.njit(cache=True, error_model="numpy")
+def _pixels_fast(
     points: np.ndarray,
     fov_up: float,
     fov_down: float,
@@ -34,8 +40,52 @@ def _pixels(
     rng: np.ndarray,
     row: np.ndarray,
     col: np.ndarray,
-) -> None:  # pragma: no cover
-    for i in numba.prange(points.shape[0]):
+) -> int:  # pragma: no cover - compiled
+    """Vectorised pass: rng, row, col of every point; returns how many points it marked near an edge."""
+    near_edges = 0
+    flat = points.reshape(-1)  # a constant stride of 4 lets LLVM vectorise; points[i, k] has a runtime stride
+    for i in range(points.shape[0]):
+        r, v, u, valid = fast_uv(
+            np.float64(flat[4 * i]),
+            np.float64(flat[4 * i + 1]),
+            np.float64(flat[4 * i + 2]),
+            fov_up,
+            fov_down,
+            H,
+            W,
+            min_range,
+            max_range,
+        )
+        fv = math.floor(v)
+        fu = math.floor(u)
+        near = (v - fv < GUARD) | (fv + 1.0 - v < GUARD) | (u - fu < GUARD) | (fu + 1.0 - u < GUARD)
+        rr = np.int32(min(max(fv, 0.0), H - 1.0))
+        cc = np.int32(min(max(fu, 0.0), W - 1.0))
+        rng[i] = r
+        row[i] = (np.int32(_NEAR_EDGE) if near else rr) if valid else np.int32(-1)
+        col[i] = cc if valid else np.int32(-1)
+        near_edges += np.int32(valid & near)
+    return near_edges
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _pixels_libm(
+    points: np.ndarray,
+    fov_up: float,
+    fov_down: float,
+    H: int,
+    W: int,
+    min_range: float,
+    max_range: float,
+    rows_to_redo: int,
+    rng: np.ndarray,
+    row: np.ndarray,
+    col: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """Recompute the points marked near an edge (or all, with rows_to_redo < 0) with libm's atan2/asin."""
+    for i in range(points.shape[0]):
+        if rows_to_redo >= 0 and row[i] != _NEAR_EDGE:
+            continue
         r, v, u, valid = _pixel(
             np.float64(points[i, 0]),
             np.float64(points[i, 1]),
@@ -48,37 +98,33 @@ def _pixels(
             max_range,
         )
         rng[i] = r
-        if valid:
-            row[i] = int(v)
-            col[i] = int(u)
-        else:
-            row[i] = -1
-            col[i] = -1
+        row[i] = int(v) if valid else -1
+        col[i] = int(u) if valid else -1
 
 
 @numba.njit(cache=True, nogil=True)
 def _winners(
     points: np.ndarray, rng: np.ndarray, row: np.ndarray, col: np.ndarray, image: np.ndarray, index: np.ndarray
 ) -> None:  # pragma: no cover - compiled
+    """Serial: a point takes its pixel (index and all 5 channels) when it is at least as close as the holder."""
     H, W = index.shape
-    best = np.full((H, W), np.inf)
+    HW = H * W
+    idx = index.reshape(-1)
+    img = image.reshape(-1)
+    flat = points.reshape(-1)
     for i in range(points.shape[0]):
         rr = row[i]
         if rr < 0:
             continue
-        cc = col[i]
-        if rng[i] <= best[rr, cc]:  # ties: the later point wins, as in a stable descending-range assignment
-            best[rr, cc] = rng[i]
-            index[rr, cc] = i
-    for rr in range(H):
-        for cc in range(W):
-            i = index[rr, cc]
-            if i >= 0:
-                image[0, rr, cc] = np.float32(best[rr, cc])
-                image[1, rr, cc] = points[i, 0]
-                image[2, rr, cc] = points[i, 1]
-                image[3, rr, cc] = points[i, 2]
-                image[4, rr, cc] = points[i, 3]
+        p = rr * W + col[i]
+        j = idx[p]
+        if j < 0 or rng[i] <= rng[j]:  # ties: the later point wins, as in a stable descending-range assignment
+            idx[p] = i
+            img[p] = np.float32(rng[i])
+            img[HW + p] = flat[4 * i]
+            img[2 * HW + p] = flat[4 * i + 1]
+            img[3 * HW + p] = flat[4 * i + 2]
+            img[4 * HW + p] = flat[4 * i + 3]
 
 
 def project_kernel(
@@ -93,8 +139,15 @@ def project_kernel(
     index: np.ndarray,
     row: np.ndarray,
     col: np.ndarray,
+    fast: bool = True,
 ) -> None:
-    """Fill image (5,H,W), index (H,W), row (N,), col (N,) in place; the closest point wins a pixel."""
+    """Fill image (5,H,W), index (H,W), row (N,), col (N,) in place; the closest point wins a pixel.
+
+    ``fast=False`` computes every point with libm (the slow path, kept for tests and benchmarks).
+    """
     rng = np.empty(points.shape[0], dtype=np.float64)
-    _pixels(points, fov_up, fov_down, H, W, min_range, max_range, rng, row, col)
+    args = (points, fov_up, fov_down, H, W, min_range, max_range)
+    near_edges = _pixels_fast(*args, rng, row, col) if fast else -1
+    if near_edges != 0:
+        _pixels_libm(*args, near_edges, rng, row, col)
     _winners(points, rng, row, col, image, index)

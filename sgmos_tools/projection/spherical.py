@@ -22,12 +22,16 @@ def make_spherical_pixel(
     clip: Callable[[Any, float, float], Any],
     finite: Callable[[Any], Any],
     where: Callable[[Any, Any, Any], Any],
+    image_clip: Callable[[Any, float, float], Any] | None = None,
 ) -> PixelFn:
     """Return ``pixel(x, y, z, fov_up, fov_down, H, W, min_range, max_range) -> (r, row, col, valid)``.
 
     Angles in radians. ``row``/``col`` are floored and clamped to the image (as floats); ``valid`` is false for
     NaN, Inf, zero-range points and points outside [min_range, max_range]; those must never win a pixel.
+    ``image_clip`` (default ``clip``) clamps row/col; the numba fast path passes identities for it and ``floor``
+    to get the continuous (v, u) of this same formula (numba_fast.py).
     """
+    clip_rc = clip if image_clip is None else image_clip
 
     def pixel(
         x: Any,
@@ -47,8 +51,8 @@ def make_spherical_pixel(
         pitch = asin(clip(where(valid, z, 0.0) / safe_r, -1.0, 1.0))
         u = 0.5 * (1.0 - yaw / math.pi) * W
         v = (1.0 - (pitch - fov_down) / (fov_up - fov_down)) * H
-        col = clip(floor(u), 0.0, W - 1.0)
-        row = clip(floor(v), 0.0, H - 1.0)
+        col = clip_rc(floor(u), 0.0, W - 1.0)
+        row = clip_rc(floor(v), 0.0, H - 1.0)
         return r, row, col, valid
 
     return pixel
