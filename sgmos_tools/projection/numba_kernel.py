@@ -59,6 +59,7 @@ def _pixels_fast(
         fv = math.floor(v)
         fu = math.floor(u)
         near = (v - fv < GUARD) | (fv + 1.0 - v < GUARD) | (u - fu < GUARD) | (fu + 1.0 - u < GUARD)
+        # the formula's clip(floor(.)) to the image (spherical.py); tests hold it equal to the libm path
         rr = np.int32(min(max(fv, 0.0), H - 1.0))
         cc = np.int32(min(max(fu, 0.0), W - 1.0))
         rng[i] = r
