@@ -13,6 +13,7 @@ from ..projection.spherical import numpy_pixel
 from ..sensors import Sensor
 
 _PIXEL = numpy_pixel()
+REFINE_BANDS = (2.0, 1.0, 1.0, 1.0, 0.5, 0.25)  # inlier band of each Gauss-Newton step, metres
 
 
 def _exp(omega: np.ndarray, tau: np.ndarray) -> np.ndarray:
@@ -35,7 +36,7 @@ def refine_pose(
     query_normals: np.ndarray,
     sensor: Sensor,
     *,
-    bands: tuple[float, ...] = (1.0, 0.5, 0.25, 0.15),
+    bands: tuple[float, ...] = REFINE_BANDS,
     min_inliers: int = 200,
     max_step: float = 1.0,
 ) -> tuple[np.ndarray, int]:
