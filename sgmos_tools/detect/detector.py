@@ -45,9 +45,13 @@ class Detection:
 class GeometricDetector:
     """Runs the visibility test of every scan of ``store`` against its neighbours; caches query range images."""
 
-    def __init__(self, store: SequenceStore, params: GeometricParams | None = None, *, cache: int = 128) -> None:
+    def __init__(
+        self, store: SequenceStore, params: GeometricParams | None = None, *, cache: int | None = None
+    ) -> None:
         self.store = store
         self.params = params or GeometricParams()
+        # every scan within +-far of the target is reused by the next targets: keep them all, no more
+        cache = cache if cache is not None else 2 * max(self.params.far, self.params.near) + 3
         self._cache: OrderedDict[int, np.ndarray] = OrderedDict()
         self._coarse: OrderedDict[int, tuple[np.ndarray, np.ndarray, Sensor]] = OrderedDict()
         self._cache_size = max(cache, 1)
