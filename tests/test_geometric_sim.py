@@ -1,8 +1,8 @@
 """The geometric method on a small simulated sequence: finds the moving actors, leaves parked cars and static
 structure alone.
 
-Measured with the defaults on this sequence (seed 2, 24 scans, hdl64-512, dataset poses): moving IoU 90.9 %,
-128 of 134 actor views found, 0.00 % of parked-car points and 0.08 % of static-structure points labelled moving.
+Measured with the defaults on this sequence (seed 2, 24 scans, hdl64-512, dataset poses): moving IoU 90.3 %,
+126 of 134 actor views found, 0.00 % of parked-car points and 0.08 % of static-structure points labelled moving.
 The floors and ceilings below leave room for changes to the simulated town.
 """
 
