@@ -55,3 +55,15 @@ def test_default_output_is_the_store_predictions(kitti_store):
     res = segment_geometric(kitti_store, near=2, far=0, force=True)
     assert res.out_dir == kitti_store.predictions_dir
     assert (kitti_store.predictions_dir / "000000.label").is_file()
+
+
+def test_labels_do_not_depend_on_processing_order(kitti_store):
+    """Pairs are refined one way round only, so a resumed run labels a scan exactly as a full run does."""
+    from sgmos_tools.detect import GeometricDetector, GeometricParams
+
+    p = GeometricParams(near=3, far=0)
+    full = GeometricDetector(kitti_store, p)
+    in_order = [full.detect(t) for t in range(len(kitti_store))]
+    alone = GeometricDetector(kitti_store, p).detect(3)
+    np.testing.assert_array_equal(alone.mos, in_order[3].mos)
+    np.testing.assert_array_equal(alone.prob, in_order[3].prob)

@@ -56,6 +56,7 @@ class GeometricDetector:
         self._coarse: OrderedDict[int, tuple[np.ndarray, np.ndarray, Sensor]] = OrderedDict()
         self._cache_size = max(cache, 1)
         self._pairs: dict[tuple[int, int], np.ndarray] = {}  # (a, b), a < b -> refined T_b<-a
+        self._samples: OrderedDict[int, np.ndarray] = OrderedDict()
 
     def coarse(self, i: int) -> tuple[np.ndarray, np.ndarray, Sensor]:
         """Scan i's coarse range image, its normals and sensor, for pose refinement (LRU cache)."""
@@ -70,29 +71,41 @@ class GeometricDetector:
             self._coarse.move_to_end(i)
         return hit
 
-    def relative(self, t: int, j: int, sample: np.ndarray | None) -> np.ndarray:
-        """T_j<-t: from the store's poses, refined once per pair against j's range image when asked."""
-        T = relative_pose(self.store.pose(j), self.store.pose(t))
-        if sample is None or not self.params.refine_poses:
-            return T
-        key = (min(t, j), max(t, j))
-        if key not in self._pairs:
-            img, normals, sensor = self.coarse(j)
-            Tr, _ = refine_pose(sample, T, img, normals, sensor)
-            self._pairs[key] = Tr if t < j else invert(Tr)
+    def relative(self, t: int, j: int) -> np.ndarray:
+        """T_j<-t from the store's poses, refined once per pair when asked.
+
+        A pair is always refined the same way round (the earlier scan's points against the later scan's image),
+        so labels do not depend on the order scans are processed in (a resumed run gives the same bytes).
+        """
+        if not self.params.refine_poses:
+            return relative_pose(self.store.pose(j), self.store.pose(t))
+        a, b = min(t, j), max(t, j)
+        T_ba = self._pairs.get((a, b))
+        if T_ba is None:
+            img, normals, sensor = self.coarse(b)
+            T_ba, _ = refine_pose(self.sample(a), relative_pose(self.store.pose(b), self.store.pose(a)), img,
+                                  normals, sensor)  # fmt: skip
+            self._pairs[(a, b)] = T_ba
             if len(self._pairs) > 64 * self._cache_size:  # drop the oldest pairs of a long sequence
                 for k in list(self._pairs)[: len(self._pairs) // 2]:
                     del self._pairs[k]
-        Tab = self._pairs[key]
-        return Tab if t < j else invert(Tab)
+        return T_ba if t == a else invert(T_ba)
 
-    def refine_sample(self, xyz: np.ndarray, active: np.ndarray) -> np.ndarray | None:
-        """An evenly spread subset of the target's points for pose refinement (None when refinement is off)."""
-        if not self.params.refine_poses:
-            return None
-        idx = np.flatnonzero(active)
-        step = max(1, idx.size // max(self.params.refine_points, 1))
-        return xyz[idx[::step]]
+    def sample(self, i: int) -> np.ndarray:
+        """An evenly spread subset of scan i's points (inside the image, beyond the ego range) for refinement."""
+        hit = self._samples.get(i)
+        if hit is None:
+            xyz = self.store.points(i)[:, :3].astype(np.float64)
+            row, _ = self.store.pixels(i)
+            idx = np.flatnonzero((row >= 0) & (np.linalg.norm(xyz, axis=1) >= self.params.ego_range))
+            step = max(1, idx.size // max(self.params.refine_points, 1))
+            hit = xyz[idx[::step]]
+            self._samples[i] = hit
+            if len(self._samples) > self._cache_size:
+                self._samples.popitem(last=False)
+        else:
+            self._samples.move_to_end(i)
+        return hit
 
     def ranges(self, i: int) -> np.ndarray:
         """(H, W) float32 ranges of scan i (-1 empty), from a small LRU cache."""
@@ -111,13 +124,12 @@ class GeometricDetector:
         p, store = self.params, self.store
         js = neighbours(t, len(store), p)
         out = np.zeros((len(js), xyz.shape[0]), dtype=np.int8)
-        sample = self.refine_sample(xyz, active)
         for k, j in enumerate(js):
             out[k] = classify(
                 xyz,
                 normals,
                 active,
-                self.relative(t, j, sample),  # takes scan t's points into scan j's frame
+                self.relative(t, j),  # takes scan t's points into scan j's frame
                 self.ranges(j),
                 store.sensor,
                 half_rows=p.window_rows,
