@@ -48,7 +48,7 @@ def record_simulation(src: Path, dst: Path, args: argparse.Namespace) -> None:
     }
     prov = {**meta["provenance"], "simulated": sim}
     prov["train"] = [Path(p).name for p in prov.get("train", [])]  # no local absolute paths in a shipped file
-    prov["val"] = Path(prov["val"]).name if prov.get("val") else None
+    prov["val_store"] = Path(prov["val_store"]).name if prov.get("val_store") else None
     prov["init"] = Path(prov["init"]).name if prov.get("init") else None
     save_checkpoint(dst, model, provenance=prov)
 

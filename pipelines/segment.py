@@ -101,7 +101,8 @@ def segment_store(
     prepare_predictions_dir(out, params, force=force)
 
     todo = [t for t, name in enumerate(store.names) if not is_predicted(out, name)]
-    done = [t for t in range(len(store)) if t not in set(todo)]
+    pending = set(todo)
+    done = [t for t in range(len(store)) if t not in pending]
     moving = total = 0
     for t in done:
         n = store.num_points(t)

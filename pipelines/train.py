@@ -249,7 +249,7 @@ def train(
         provenance: dict[str, Any] = {
             "stage": cfg.stage,
             "train": [str(s.root) for s in train_stores],
-            "val": None if val_store is None else str(val_store.root),
+            "val_store": None if val_store is None else str(val_store.root),
             "labels": labels,
             "confidence": confidence,
             "init": None if init is None else str(init),
