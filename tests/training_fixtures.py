@@ -102,8 +102,9 @@ def make_store(root: Path, frames: int = 8, seed: int = 0, sensor: Sensor = TINY
 
 @pytest.fixture(autouse=True, scope="module")
 def torch_one_thread() -> Iterator[None]:
-    """One torch thread per test module (set up before the module's own fixtures): on a shared 2-core machine, two OpenMP threads that wait for each other spin
-    through scheduler slices and make tiny networks 10 to 20 times slower."""
+    """One torch thread per test module (set up before the module's own fixtures): on a shared 2-core machine,
+    two OpenMP threads that wait for each other spin through scheduler slices and make tiny networks 10 to 20
+    times slower."""
     import torch
 
     before = torch.get_num_threads()
