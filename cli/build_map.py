@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from .common import JsonOpt, QuietOpt, StoreArg, guarded, stderr_console
+from .common import FramesOpt, JsonOpt, QuietOpt, StoreArg, guarded, stderr_console
 
 
 @guarded
@@ -30,7 +30,7 @@ def build_map(
         float | None, typer.Option(help="Ignore points nearer than this (m), e.g. the ego car.")
     ] = None,
     max_range: Annotated[float | None, typer.Option(help="Ignore points farther than this (m).")] = None,
-    frames: Annotated[str | None, typer.Option(help="Only scans A:B (Python slice of the scan list).")] = None,
+    frames: FramesOpt = None,
     dynamic_out: Annotated[
         Path | None, typer.Option("--dynamic-out", help="Also write the removed points as their own .pcd/.ply.")
     ] = None,

@@ -30,6 +30,24 @@ DeviceOpt = Annotated[
 ]
 QuietOpt = Annotated[bool, typer.Option("--quiet", "-q", help="No progress bars.")]
 StoreArg = Annotated[Path, typer.Argument(help="A sequence store written by `sgmos-tools preprocess`.")]
+PosesOpt = Annotated[
+    str,
+    typer.Option(
+        help="auto (dataset poses if any, else KISS-ICP), kiss-icp, dataset, or a KITTI pose file (LiDAR frame)."
+    ),
+]
+SequenceOpt = Annotated[
+    list[str] | None, typer.Option("--sequence", help="Sequence of a KITTI dataset root (repeatable).")
+]
+TopicOpt = Annotated[str | None, typer.Option(help="PointCloud2 topic of a log (default: the only one).")]
+PosesTopicOpt = Annotated[
+    str | None, typer.Option("--poses-topic", help="Take poses from this /tf, odometry or PoseStamped topic of a log.")
+]
+TimeOpt = Annotated[
+    str, typer.Option("--time", help="Scan time from the message header ('header') or the log time ('log').")
+]
+FramesOpt = Annotated[str | None, typer.Option(help="Only scans A:B (Python slice of the scan list).")]
+WorkersOpt = Annotated[int, typer.Option(help="Projection threads (0: all cores).")]
 
 
 def stderr_console() -> Any:

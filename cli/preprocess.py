@@ -7,7 +7,20 @@ from typing import Annotated
 
 import typer
 
-from .common import ForceOpt, QuietOpt, SensorOpt, guarded, stderr_console
+from .common import (
+    ForceOpt,
+    FramesOpt,
+    PosesOpt,
+    PosesTopicOpt,
+    QuietOpt,
+    SensorOpt,
+    SequenceOpt,
+    TimeOpt,
+    TopicOpt,
+    WorkersOpt,
+    guarded,
+    stderr_console,
+)
 
 
 @guarded
@@ -20,24 +33,13 @@ def preprocess(
         Path, typer.Option("--out", "-o", help="Store folder to write (one sub-folder per sequence when several).")
     ],
     sensor: SensorOpt = "hdl64",
-    poses: Annotated[
-        str,
-        typer.Option(
-            help="auto (dataset poses if any, else KISS-ICP), kiss-icp, dataset, or a KITTI pose file (LiDAR frame)."
-        ),
-    ] = "auto",
-    sequence: Annotated[
-        list[str] | None, typer.Option("--sequence", help="Sequence of a KITTI dataset root (repeatable).")
-    ] = None,
-    topic: Annotated[str | None, typer.Option(help="PointCloud2 topic of a log (default: the only one).")] = None,
-    poses_topic: Annotated[
-        str | None, typer.Option("--poses-topic", help="Take poses from this /tf or odometry topic of a log.")
-    ] = None,
-    time: Annotated[
-        str, typer.Option("--time", help="Scan time from the message header ('header') or the log time ('log').")
-    ] = "header",
-    frames: Annotated[str | None, typer.Option(help="Only scans A:B (Python slice of the scan list).")] = None,
-    workers: Annotated[int, typer.Option(help="Projection threads (0: all cores).")] = 0,
+    poses: PosesOpt = "auto",
+    sequence: SequenceOpt = None,
+    topic: TopicOpt = None,
+    poses_topic: PosesTopicOpt = None,
+    time: TimeOpt = "header",
+    frames: FramesOpt = None,
+    workers: WorkersOpt = 0,
     force: ForceOpt = False,
     quiet: QuietOpt = False,
 ) -> None:

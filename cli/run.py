@@ -8,7 +8,22 @@ from typing import Annotated
 
 import typer
 
-from .common import DeviceOpt, ForceOpt, JsonOpt, QuietOpt, SensorOpt, guarded, stderr_console, stdout_console
+from .common import (
+    DeviceOpt,
+    ForceOpt,
+    FramesOpt,
+    JsonOpt,
+    PosesOpt,
+    PosesTopicOpt,
+    QuietOpt,
+    SensorOpt,
+    SequenceOpt,
+    TopicOpt,
+    WorkersOpt,
+    guarded,
+    stderr_console,
+    stdout_console,
+)
 
 
 @guarded
@@ -22,17 +37,11 @@ def run(
         Path | None, typer.Option("--model", help="SG-MOS checkpoint; without it the geometric method labels.")
     ] = None,
     sensor: SensorOpt = "hdl64",
-    poses: Annotated[
-        str, typer.Option(help="auto (dataset poses if any, else KISS-ICP), kiss-icp, dataset, or a pose file.")
-    ] = "auto",
-    sequence: Annotated[
-        list[str] | None, typer.Option("--sequence", help="Sequence of a KITTI dataset root (repeatable).")
-    ] = None,
-    topic: Annotated[str | None, typer.Option(help="PointCloud2 topic of a log (default: the only one).")] = None,
-    poses_topic: Annotated[
-        str | None, typer.Option("--poses-topic", help="Take poses from this pose / odometry topic of a log.")
-    ] = None,
-    frames: Annotated[str | None, typer.Option(help="Only scans A:B (Python slice of the scan list).")] = None,
+    poses: PosesOpt = "auto",
+    sequence: SequenceOpt = None,
+    topic: TopicOpt = None,
+    poses_topic: PosesTopicOpt = None,
+    frames: FramesOpt = None,
     voxel: Annotated[float, typer.Option(help="Map voxel size in metres (0: raw resolution).")] = 0.1,
     dilate: Annotated[
         float,
@@ -44,7 +53,7 @@ def run(
         typer.Option("--geo", help="Geometric-method parameter KEY=VALUE (repeatable), e.g. --geo near=15."),
     ] = None,
     device: DeviceOpt = "auto",
-    workers: Annotated[int, typer.Option(help="Projection threads.")] = 1,
+    workers: WorkersOpt = 0,
     force: ForceOpt = False,
     json_out: JsonOpt = False,
     quiet: QuietOpt = False,

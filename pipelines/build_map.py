@@ -17,10 +17,10 @@ from typing import Any
 import numpy as np
 
 from sgmos_tools.errors import ConfigError
+from sgmos_tools.frames import select_frames
 from sgmos_tools.geometry import transform_points
 from sgmos_tools.io.atomic import atomic_write_text
 from sgmos_tools.mapping.cloud_io import check_cloud_path, write_cloud
-from sgmos_tools.mapping.frames import parse_frames
 from sgmos_tools.mapping.neighbours import RadiusIndex
 from sgmos_tools.mapping.scan_labels import ScanLabels, has_semantics, movable_mask, moving_mask
 from sgmos_tools.mapping.voxel_grid import VoxelGrid
@@ -125,7 +125,7 @@ def build_map(
     out = check_cloud_path(out)
     dyn = None if dynamic_out is None else check_cloud_path(dynamic_out)
     _check_options(voxel, min_range, max_range, dilate, vote, vote_voxel, drop_moving, dyn, movable_only)
-    sel = parse_frames(frames, len(store))
+    sel = select_frames(frames, len(store))
     source = ScanLabels(store, labels) if drop_moving else None
     sem_source = ScanLabels(store, semantics, what="--semantics") if movable_only and semantics else None
     for s in (source, sem_source):

@@ -15,10 +15,10 @@ from typing import Any
 import numpy as np
 
 from sgmos_tools.errors import InputError, StoreError
+from sgmos_tools.frames import select_frames
 from sgmos_tools.geometry import transform_points
 from sgmos_tools.labels import is_moving_raw
 from sgmos_tools.mapping.cloud_io import read_cloud
-from sgmos_tools.mapping.frames import parse_frames
 from sgmos_tools.mapping.metrics import BENCHMARK_RADIUS, MapScorer
 from sgmos_tools.store import SequenceStore, open_store
 
@@ -63,7 +63,7 @@ def evaluate_map(
         min_range = meta.get("min_range")
     if max_range is None:
         max_range = meta.get("max_range")
-    sel = parse_frames(frames, len(store))
+    sel = select_frames(frames, len(store))
     lo = min_range or 0.0
     hi = max_range if max_range is not None else np.inf
 

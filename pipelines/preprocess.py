@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from sgmos_tools.errors import ConfigError, InputError
+from sgmos_tools.frames import parse_slice
 from sgmos_tools.io.kitti import read_poses
 from sgmos_tools.io.source import Scan, ScanSource
 from sgmos_tools.projection import Projection, project
@@ -224,7 +225,7 @@ def preprocess_input(
         Path(input),
         sequences=sequences,
         topic=topic,
-        frames=parse_frames(frames),
+        frames=parse_slice(frames),
         time_source=time_source,
         poses_topic=poses_topic,
     )
@@ -237,17 +238,3 @@ def preprocess_input(
             preprocess_source(src, target, sensor_obj, poses=poses, force=force, workers=workers, progress=progress)
         )
     return results
-
-
-def parse_frames(frames: str | None) -> slice | None:
-    """'A:B' (either side optional) -> slice; None -> None."""
-    if frames is None:
-        return None
-    parts = frames.split(":")
-    if len(parts) != 2:
-        raise ConfigError(f"--frames must look like A:B, got {frames!r}")
-    try:
-        a, b = (int(p) if p.strip() else None for p in parts)
-    except ValueError:
-        raise ConfigError(f"--frames must look like A:B with integers, got {frames!r}") from None
-    return slice(a, b)

@@ -7,11 +7,10 @@ from pathlib import Path
 from typing import Any
 
 from sgmos_tools.errors import ConfigError
+from sgmos_tools.frames import parse_slice
 from sgmos_tools.io.atomic import atomic_write_bytes
 from sgmos_tools.store import open_store
 from sgmos_tools.viz import bev_picture, label_source, range_image_picture
-
-from .preprocess import parse_frames
 
 
 def _save(img: Any, out: Path) -> int:
@@ -43,7 +42,7 @@ def render(
     if step < 1 or width < 16 or size < 64:
         raise ConfigError("--step must be >= 1, --width >= 16 and --size >= 64")
     if bev:
-        idx = list(range(len(store)))[parse_frames(frames) or slice(None)][::step]
+        idx = list(range(len(store)))[parse_slice(frames) or slice(None)][::step]
         if not idx:
             raise ConfigError(f"--frames {frames} selects no scans of {len(store)}")
         name, fn = label_source(store, labels, idx[0])

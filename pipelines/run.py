@@ -157,7 +157,7 @@ def run_all(
     topic: str | None = None,
     poses_topic: str | None = None,
     frames: str | None = None,
-    workers: int = 1,
+    workers: int = 0,
     voxel: float = 0.1,
     dilate: float = 0.3,
     map: bool = True,

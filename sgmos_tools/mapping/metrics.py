@@ -12,8 +12,8 @@ Hence also: every map point is credited to its nearest ground-truth point (withi
 are the map points whose nearest ground-truth point is dynamic (ties go to static), and ``DA_nn`` is the share of
 dynamic points no map point is credited to. A voxelised map's point is the mean of its voxel's points and may lie
 up to half a voxel diagonal from them, so there a map point is credited to the dynamic point only when it is nearer
-by more than that slack (exact attribution for raw maps, slack 0). This needs a second pass over the static points, for the few map points
-near a dynamic one only.
+by more than that slack (exact attribution for raw maps, slack 0). This needs a second pass over the static
+points, for the few map points near a dynamic one only.
 """
 
 from __future__ import annotations
