@@ -35,7 +35,7 @@ def segment(
     force: ForceOpt = False,
     quiet: QuietOpt = False,
 ) -> None:
-    """Write NNNNNN.label per scan (9 static, 251 moving, the scan's point order); reruns skip finished scans.
+    """Label every point moving or static: NNNNNN.label per scan (9 / 251); reruns skip finished scans.
 
     [bold]Examples[/]
 

@@ -57,7 +57,10 @@ def train(
     no_augment: Annotated[bool, typer.Option("--no-augment", help="Train without augmentation.")] = False,
     quiet: QuietOpt = False,
 ) -> None:
-    """Weighted NLL + Lovasz loss, SGD with one warm-up epoch then lr * 0.99 per epoch, AMP on CUDA.
+    """Train the MOS module (semantic module frozen) or, with --stage semantic, the semantic module.
+
+    Weighted NLL + Lovasz loss, SGD with one warm-up epoch then lr * 0.99 per epoch, AMP on CUDA; the best
+    validation checkpoint is kept and --resume continues an interrupted run.
 
     [bold]Examples[/]
 
