@@ -151,22 +151,6 @@ def segment(
         raise ConfigError(f"--method must be network or geometric, got {method!r}")
     if model_path is not None:
         raise ConfigError("--model is used by --method network only")
-    return run_geometric(store, out_dir, force=force, progress=progress)
+    from .segment_geometric import segment_geometric  # numba-heavy: imported only when used
 
-
-def run_geometric(
-    store: SequenceStore | str | Path,
-    out_dir: str | Path | None = None,
-    *,
-    force: bool = False,
-    progress: Progress | None = None,
-    **params: Any,
-) -> SegmentResult:
-    """The GEO helper's model-free method, imported only when used."""
-    try:
-        from .segment_geometric import segment_geometric
-    except ImportError as e:
-        raise ConfigError(
-            f"the geometric method is not available in this installation ({e}); use --model ckpt.pt"
-        ) from None
-    return segment_geometric(store, out_dir, force=force, progress=progress, **params)
+    return segment_geometric(store, out_dir, force=force, progress=progress)

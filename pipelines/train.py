@@ -54,12 +54,12 @@ def resolve_labels(
     if labels == GROUND_TRUTH:
         return [PointLabels(s) for s in stores]
     if labels == "geometric":
-        from .segment import run_geometric
+        from .segment_geometric import segment_geometric
 
         out = []
         for s in stores:
             folder = s.root / GEOMETRIC_DIR
-            run_geometric(s, folder, force=False, progress=progress, **(geometric_params or {}))
+            segment_geometric(s, folder, force=False, progress=progress, **(geometric_params or {}))
             out.append(PointLabels(s, folder, confidence=confidence))
         return out
     folder = Path(labels)
