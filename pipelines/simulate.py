@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from sgmos_tools.sim.lidar import Noise
-from sgmos_tools.sim.writer import write_sequence
+from sgmos_tools.sim.writer import check_sequence_args, write_sequence
 
 from .progress import NullProgress, Progress
 
@@ -46,6 +46,7 @@ def simulate(
 
     ``fmt``: 'kitti' (``out/sequences/00``), 'mcap' (``out/sim.mcap``) or 'both'. Same arguments, same bytes.
     """
+    check_sequence_args(frames=frames, fmt=fmt, rate=rate)
     progress = progress or NullProgress()
     t0 = time.perf_counter()
     with progress.task("simulate", total=frames) as bar:

@@ -115,6 +115,16 @@ class KittiSequenceWriter:
         atomic_write_text(self.dir / "sim.json", json.dumps(doc, indent=1, sort_keys=True) + "\n")
 
 
+def check_sequence_args(*, frames: int, fmt: str, rate: float) -> None:
+    """Refuse bad simulation options before any work starts."""
+    if fmt not in {"kitti", "mcap", "both"}:
+        raise ConfigError(f"--format must be kitti, mcap or both, got {fmt!r}")
+    if frames < 1:
+        raise ConfigError("--frames must be at least 1")
+    if rate <= 0:
+        raise ConfigError("the scan rate must be positive")
+
+
 def write_sequence(
     out: str | Path,
     *,
@@ -133,12 +143,7 @@ def write_sequence(
     A rerun with the same parameters resumes (KITTI scans already written are skipped; the MCAP log is atomic and
     rewritten whole).
     """
-    if fmt not in {"kitti", "mcap", "both"}:
-        raise ConfigError(f"--format must be kitti, mcap or both, got {fmt!r}")
-    if frames < 1:
-        raise ConfigError("--frames must be at least 1")
-    if rate <= 0:
-        raise ConfigError("the scan rate must be positive")
+    check_sequence_args(frames=frames, fmt=fmt, rate=rate)
     out = Path(out)
     scene = build_scene(seed, duration=frames / rate)
     noise_model = noise if isinstance(noise, Noise) else (Noise() if noise else Noise.off())
