@@ -37,45 +37,19 @@ def test_help_is_lazy():
 
 def test_preprocess_and_info(kitti_seq, tmp_path):
     out = tmp_path / "S"
-    r = runner.invoke(
-        app,
-        [
-            "preprocess",
-            str(kitti_seq),
-            "--out",
-            str(out),
-            "--sensor",
-            "hdl64-512",
-            "--poses",
-            "dataset",
-            "--frames",
-            "0:3",
-            "--quiet",
-        ],
-    )
+    args = ["preprocess", str(kitti_seq), "--out", str(out), "--sensor", "hdl64-512", "--poses", "dataset"]
+    args += ["--frames", "0:3", "--quiet"]
+    r = runner.invoke(app, args)
     assert r.exit_code == 0, r.output
     r = runner.invoke(app, ["info", str(out), "--json"])
     assert r.exit_code == 0
     data = json.loads(r.stdout)
     assert data["scans"] == 3 and data["sensor"]["name"] == "hdl64-512" and data["poses_source"] == "dataset"
-    # rerun resumes: every scan skipped
-    r = runner.invoke(
-        app,
-        [
-            "preprocess",
-            str(kitti_seq),
-            "--out",
-            str(out),
-            "--sensor",
-            "hdl64-512",
-            "--poses",
-            "dataset",
-            "--frames",
-            "0:3",
-            "--quiet",
-        ],
-    )
-    assert r.exit_code == 0 and "3" in r.output
+    # a rerun resumes: every scan is skipped, none is written again
+    before = {f: f.stat().st_mtime_ns for f in (out / "range").glob("*.npy")}
+    r = runner.invoke(app, args)
+    assert r.exit_code == 0, r.output
+    assert len(before) == 3 and {f: f.stat().st_mtime_ns for f in (out / "range").glob("*.npy")} == before
 
 
 @pytest.mark.parametrize(
