@@ -47,7 +47,7 @@ TimeOpt = Annotated[
     str, typer.Option("--time", help="Scan time from the message header ('header') or the log time ('log').")
 ]
 FramesOpt = Annotated[str | None, typer.Option(help="Only scans A:B (Python slice of the scan list).")]
-WorkersOpt = Annotated[int, typer.Option(help="Projection threads (0: all cores).")]
+WorkersOpt = Annotated[int, typer.Option(help="Threads that project and write scans (0: one per core).")]
 
 
 def stderr_console() -> Any:

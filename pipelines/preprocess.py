@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import os
 import time
+from collections import deque
+from collections.abc import Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -13,7 +17,7 @@ from sgmos_tools.errors import ConfigError, InputError
 from sgmos_tools.frames import parse_slice
 from sgmos_tools.io.kitti import read_poses
 from sgmos_tools.io.source import Scan, ScanSource
-from sgmos_tools.projection import Projection, project
+from sgmos_tools.projection import project
 from sgmos_tools.sensors import Sensor
 from sgmos_tools.store import ScanRecord, SequenceStore, StoreWriter
 
@@ -101,10 +105,6 @@ def preprocess_source(
         kitti_correction = source.kind == "kitti"
     if workers < 0:
         raise ConfigError("--workers must be 0 (all cores) or more")
-    if workers:
-        import numba
-
-        numba.set_num_threads(min(workers, numba.config.NUMBA_NUM_THREADS))
 
     points_ref = source.points_ref
     params = {"source": source.describe(), "poses": poses_source}
@@ -127,43 +127,41 @@ def preprocess_source(
     has_point_times = False
     warnings: list[str] = []
 
-    def project_scan(scan: Scan) -> tuple[Scan, Projection | None, bool]:
-        done = writer.is_done(scan.name)
-        if done:
-            return scan, None, True
-        return scan, project(scan.points, sensor), False
+    def project_and_write(scan: Scan) -> tuple[Scan, np.ndarray, bool]:
+        """Project and store one scan (runs on a worker thread; the numba kernel releases the GIL)."""
+        n = scan.points.shape[0]
+        if scan.labels is not None and scan.labels.shape[0] != n:
+            raise InputError(source.path, f"scan {scan.name}: {scan.labels.shape[0]} labels for {n} points")
+        if writer.is_done(scan.name):
+            return scan, np.load(writer.root / "range" / f"{scan.name}.npy"), True
+        proj = project(scan.points, sensor)
+        writer.write_scan(
+            scan.name,
+            points=scan.points,
+            image=proj.image,
+            index=proj.index,
+            row=proj.row,
+            col=proj.col,
+            labels=scan.labels,
+            point_times=scan.point_times,
+        )
+        return scan, proj.image, False
 
-    with progress.task("preprocess", total=len(source)) as bar:
-        for scan, proj, done in map(project_scan, source):
-            n = scan.points.shape[0]
-            if scan.labels is not None and scan.labels.shape[0] != n:
-                raise InputError(source.path, f"scan {scan.name}: {scan.labels.shape[0]} labels for {n} points")
-            if scan.point_times is not None:
-                has_point_times = True
-            if done:
-                skipped += 1
-                image = np.load(writer.root / "range" / f"{scan.name}.npy")
-            else:
-                assert proj is not None
-                writer.write_scan(
-                    scan.name,
-                    points=scan.points,
-                    image=proj.image,
-                    index=proj.index,
-                    row=proj.row,
-                    col=proj.col,
-                    labels=scan.labels,
-                    point_times=scan.point_times,
-                )
-                image = proj.image
+    threads = workers or os.cpu_count() or 1
+    with ThreadPoolExecutor(max_workers=threads) as pool, progress.task("preprocess", total=len(source)) as bar:
+        # scans are read on this thread and projected ahead on the pool, a bounded number at a time; odometry and
+        # the records consume them in order
+        for scan, image, done in _ordered(pool, project_and_write, iter(source), depth=2 * threads):
+            skipped += done
+            has_point_times |= scan.point_times is not None
             stats.add(image)
             if odom is not None:
                 odom.register(scan.points, scan.point_times)
                 if odom_plain is not None:
                     odom_plain.register(scan.points, scan.point_times)
-            records.append(ScanRecord(scan.name, n))
+            records.append(ScanRecord(scan.name, scan.points.shape[0]))
             times.append(scan.stamp)
-            total_points += n
+            total_points += scan.points.shape[0]
             bar.advance()
 
     if not records:
@@ -199,6 +197,21 @@ def preprocess_source(
     return PreprocessResult(
         store, len(records), total_points, skipped, time.perf_counter() - t0, poses_source, drift_report, warnings
     )
+
+
+def _ordered(pool: ThreadPoolExecutor, fn: Any, items: Iterator[Any], depth: int) -> Iterator[Any]:
+    """``map(fn, items)`` on ``pool`` with at most ``depth`` items in flight, results in input order.
+
+    Work already submitted when ``items`` fails is left to finish (the pool waits for it), so an interrupted run
+    keeps every scan it had read.
+    """
+    queue: deque[Future[Any]] = deque()
+    for item in items:
+        queue.append(pool.submit(fn, item))
+        if len(queue) >= depth:
+            yield queue.popleft().result()
+    while queue:
+        yield queue.popleft().result()
 
 
 def preprocess_input(

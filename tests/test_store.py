@@ -175,3 +175,14 @@ def test_dataset_root_and_sequences(kitti_root, tmp_path):
     assert r[0].store.root == tmp_path / "o" and len(r[0].store) == 2
     with pytest.raises(InputError, match="no sequence '08'"):
         preprocess_input(kitti_root, tmp_path / "p", sensor=SENSOR, sequences=["08"])
+
+
+def test_worker_threads_write_the_same_store(kitti_seq, tmp_path):
+    one = preprocess_input(kitti_seq, tmp_path / "one", sensor=SENSOR, poses="dataset", workers=1)[0].store
+    three = preprocess_input(kitti_seq, tmp_path / "three", sensor=SENSOR, poses="dataset", workers=3)[0].store
+    assert one.names == three.names
+    for i in range(len(one)):
+        np.testing.assert_array_equal(one.range_image(i), three.range_image(i))
+        np.testing.assert_array_equal(one.index_map(i), three.index_map(i))
+    assert one.manifest["stats"] == three.manifest["stats"]
+    np.testing.assert_array_equal(one.poses, three.poses)

@@ -28,7 +28,7 @@ _pixel = numba.njit(cache=True)(make_spherical_pixel(*_ops))
 _NEAR_EDGE = -2  # row marker of a point the fast pass leaves to libm
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _pixels_fast(
     points: np.ndarray,
     fov_up: float,
@@ -69,7 +69,7 @@ def _pixels_fast(
     return near_edges
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _pixels_libm(
     points: np.ndarray,
     fov_up: float,
