@@ -59,12 +59,6 @@ class _Stats:
         return {"means": mean.round(4).tolist(), "stds": std.round(4).tolist(), "pixels": int(self.n)}
 
 
-def _poses_source_name(poses: str, source: ScanSource) -> str:
-    if poses == "auto":
-        return "dataset" if source.dataset_poses() is not None else "kiss-icp"
-    return poses
-
-
 def _load_pose_file(path: Path, n: int) -> np.ndarray:
     p = read_poses(path)
     if p.shape[0] < n:
@@ -92,8 +86,8 @@ def preprocess_source(
     """
     progress = progress or NullProgress()
     t0 = time.perf_counter()
-    poses_source = _poses_source_name(poses, source)
-    dataset_poses = source.dataset_poses()
+    dataset_poses = source.dataset_poses()  # read once: for a log this walks the pose topic
+    poses_source = ("dataset" if dataset_poses is not None else "kiss-icp") if poses == "auto" else poses
     if poses_source == "dataset" and dataset_poses is None:
         raise InputError(source.path, "has no poses (poses.txt + calib.txt); use --poses kiss-icp or a pose file")
     if poses_source not in {"dataset", "kiss-icp"} and not Path(poses_source).is_file():
@@ -111,7 +105,7 @@ def preprocess_source(
     writer = StoreWriter(out, sensor=sensor, params=params, force=force, points_ref=points_ref)
 
     run_icp = poses_source == "kiss-icp" or (report_drift and dataset_poses is not None)
-    odom = None
+    odom = odom_plain = None
     if run_icp:
         from sgmos_tools.odometry import KissOdometry
 
@@ -123,7 +117,6 @@ def preprocess_source(
     times: list[float] = []
     stats = _Stats()
     skipped = 0
-    total_points = 0
     has_point_times = False
     warnings: list[str] = []
 
@@ -133,7 +126,7 @@ def preprocess_source(
         if scan.labels is not None and scan.labels.shape[0] != n:
             raise InputError(source.path, f"scan {scan.name}: {scan.labels.shape[0]} labels for {n} points")
         if writer.is_done(scan.name):
-            return scan, np.load(writer.root / "range" / f"{scan.name}.npy"), True
+            return scan, writer.range_image(scan.name), True
         proj = project(scan.points, sensor)
         writer.write_scan(
             scan.name,
@@ -161,7 +154,6 @@ def preprocess_source(
                     odom_plain.register(scan.points, scan.point_times)
             records.append(ScanRecord(scan.name, scan.points.shape[0]))
             times.append(scan.stamp)
-            total_points += scan.points.shape[0]
             bar.advance()
 
     if not records:
@@ -195,7 +187,14 @@ def preprocess_source(
         extra={"drift": drift_report} if drift_report else None,
     )
     return PreprocessResult(
-        store, len(records), total_points, skipped, time.perf_counter() - t0, poses_source, drift_report, warnings
+        store,
+        len(records),
+        sum(r.points for r in records),
+        skipped,
+        time.perf_counter() - t0,
+        poses_source,
+        drift_report,
+        warnings,
     )
 
 

@@ -239,6 +239,10 @@ class StoreWriter:
         """A scan is complete once its range image exists (it is written last)."""
         return (self.root / "range" / f"{name}.npy").is_file()
 
+    def range_image(self, name: str) -> np.ndarray:
+        """The range image of a completed scan (for statistics on a resumed run)."""
+        return np.load(self.root / "range" / f"{name}.npy")
+
     def write_scan(
         self,
         name: str,
