@@ -17,21 +17,12 @@ def describe(path: str | Path) -> dict[str, Any]:
     if kind == "store":
         return describe_store(path)
     if kind == "kitti":
-        from sgmos_tools.io.detect import open_sources
+        from sgmos_tools.io.kitti_source import KittiSequence, available_sequences
 
-        return {"kind": "kitti", "sequences": [s.describe() for s in _kitti_all(path, open_sources)]}
+        return {"kind": "kitti", "sequences": [KittiSequence(p).describe() for p in available_sequences(path)]}
     from sgmos_tools.io.logs import log_info
 
     return log_info(path)
-
-
-def _kitti_all(path: Path, open_sources: Any) -> list[Any]:
-    from sgmos_tools.io.kitti_source import KittiSequence
-
-    if (path / "velodyne").is_dir():
-        return [KittiSequence(path)]
-    root = path / "sequences" if (path / "sequences").is_dir() else path
-    return [KittiSequence(p) for p in sorted(root.iterdir()) if (p / "velodyne").is_dir()]
 
 
 def describe_store(path: Path) -> dict[str, Any]:

@@ -110,14 +110,27 @@ class KittiSequence:
         }
 
 
+def sequences_root(path: Path) -> Path:
+    """The folder holding a dataset root's sequence folders (``sequences/`` or the path itself)."""
+    return path / "sequences" if (path / "sequences").is_dir() else path
+
+
+def available_sequences(path: Path) -> list[Path]:
+    """Every sequence folder (with velodyne/) of a sequence folder or dataset root, sorted by name."""
+    if (path / "velodyne").is_dir():
+        return [path]
+    root = sequences_root(path)
+    return sorted(p for p in root.iterdir() if (p / "velodyne").is_dir()) if root.is_dir() else []
+
+
 def resolve_kitti(path: Path, sequences: list[str] | None) -> list[Path]:
     """Sequence folders for a path that is a sequence folder or a dataset root (``sequences/NN``)."""
     if (path / "velodyne").is_dir():
         if sequences:
             raise InputError(path, "is a single sequence folder; --sequence applies to a dataset root")
         return [path]
-    seq_root = path / "sequences" if (path / "sequences").is_dir() else path
-    available = sorted(p.name for p in seq_root.iterdir() if (p / "velodyne").is_dir()) if seq_root.is_dir() else []
+    seq_root = sequences_root(path)
+    available = [p.name for p in available_sequences(path)]
     if not available:
         raise InputError(path, "no KITTI sequence found (expected velodyne/ or sequences/NN/velodyne/)")
     if not sequences:
