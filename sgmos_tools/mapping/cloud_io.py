@@ -7,14 +7,12 @@ Both formats open in Open3D, CloudCompare and PCL.
 
 from __future__ import annotations
 
-import contextlib
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import ConfigError, InputError
+from ..io.atomic import atomic_path
 
 FORMATS = (".pcd", ".ply")
 
@@ -39,19 +37,11 @@ def write_cloud(path: str | Path, xyz: np.ndarray, intensity: np.ndarray) -> Non
     pc = o3d.t.geometry.PointCloud()
     pc.point.positions = o3d.core.Tensor(xyz)
     pc.point.intensity = o3d.core.Tensor(inten)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_path(path, suffix=path.suffix) as tmp:
         if xyz.shape[0] == 0:
-            _write_empty(Path(tmp))
-        elif not o3d.t.io.write_point_cloud(tmp, pc, write_ascii=False, compressed=False, print_progress=False):
+            _write_empty(tmp)
+        elif not o3d.t.io.write_point_cloud(str(tmp), pc, write_ascii=False, compressed=False, print_progress=False):
             raise InputError(path, "Open3D could not write the map file")
-        Path(tmp).replace(path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            Path(tmp).unlink()
-        raise
 
 
 def _write_empty(path: Path) -> None:
