@@ -1,4 +1,9 @@
-"""Shared test fixtures. Real KITTI scans are read from ../shared/data, never copied into the repository."""
+"""Shared test fixtures. Real scans are read from the shared test data, never copied into the repository.
+
+The data are found through one place: ``SGMOS_TEST_DATA`` (default ``../shared/data`` beside the repository).
+Tests that need them are skipped, with the path in the reason, when the folder is absent, so a clone anywhere
+passes; CI sets ``SGMOS_REQUIRE_TEST_DATA=1`` so that there a missing folder fails instead of skipping.
+"""
 
 from __future__ import annotations
 
@@ -8,19 +13,37 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED_DATA = Path(os.environ.get("SGMOS_SHARED_DATA", REPO.parent / "shared" / "data"))
-KITTI_ROOT = SHARED_DATA / "semantickitti-00-real"
+TEST_DATA = Path(
+    os.environ.get("SGMOS_TEST_DATA") or os.environ.get("SGMOS_SHARED_DATA") or REPO.parent / "shared" / "data"
+)
+KITTI_ROOT = TEST_DATA / "semantickitti-00-real"
 KITTI_SEQ = KITTI_ROOT / "sequences" / "00"
+OUSTER_ROOT = TEST_DATA / "ouster-os1-128-real"
+
+
+def require_test_data(path: Path, what: str) -> Path:
+    """``path`` when it exists; otherwise skip (or fail under ``SGMOS_REQUIRE_TEST_DATA=1``) naming it."""
+    if path.exists():
+        return path
+    reason = f"{what} not found at {path} (set SGMOS_TEST_DATA to the shared test data folder)"
+    if os.environ.get("SGMOS_REQUIRE_TEST_DATA") == "1":
+        pytest.fail(reason)
+    pytest.skip(reason)
 
 
 @pytest.fixture(scope="session")
 def kitti_seq() -> Path:
     """The six real SemanticKITTI scans of sequence 00 (read-only)."""
-    if not (KITTI_SEQ / "velodyne").is_dir():
-        pytest.fail(f"shared test data not found at {KITTI_SEQ}; set SGMOS_SHARED_DATA")
-    return KITTI_SEQ
+    return require_test_data(KITTI_SEQ / "velodyne", "real KITTI scans").parent
 
 
 @pytest.fixture(scope="session")
-def kitti_root() -> Path:
+def kitti_root(kitti_seq: Path) -> Path:
+    """The SemanticKITTI dataset root holding the six real scans as sequence 00."""
     return KITTI_ROOT
+
+
+@pytest.fixture(scope="session")
+def ouster_root() -> Path:
+    """Three real Ouster OS-1-128 frames with the sensor's metadata JSON (read-only)."""
+    return require_test_data(OUSTER_ROOT / "sequences" / "00", "real Ouster frames").parents[1]
