@@ -16,8 +16,10 @@ import numpy as np
 from sgmos_tools.errors import ConfigError, InputError
 from sgmos_tools.frames import parse_slice
 from sgmos_tools.io.kitti import read_poses
+from sgmos_tools.io.point_times import MAX_SWEEP_S, sanitize_point_times
 from sgmos_tools.io.source import Scan, ScanSource
 from sgmos_tools.projection import project
+from sgmos_tools.scan_checks import ScanCheck, ScanCheckLog, check_scan
 from sgmos_tools.sensors import Sensor
 from sgmos_tools.store import ScanRecord, SequenceStore, StoreWriter
 
@@ -57,6 +59,28 @@ class _Stats:
         mean = self.s / self.n
         std = np.sqrt(np.maximum(self.ss / self.n - mean * mean, 1e-12))
         return {"means": mean.round(4).tolist(), "stds": std.round(4).tolist(), "pixels": int(self.n)}
+
+
+def _checked(scan: Scan, sensor: Sensor) -> tuple[Scan, ScanCheck, str | None]:
+    """The scan without its degenerate points (scan_checks) and with usable point times or none (point_times).
+
+    The returned scan's ``point_times`` are relative to its stamp as the source gave them (repaired ones from
+    the first firing, shifted back when that offset is plausible); the problem found in the times, if any.
+    """
+    check = check_scan(scan.points, sensor)
+    pts, labels, times = scan.points, scan.labels, scan.point_times
+    if check.keep is not None:
+        pts = pts[check.keep]
+        labels = None if labels is None else labels[check.keep]
+        if times is not None and np.shape(times)[:1] == check.keep.shape:
+            times = np.asarray(times)[check.keep]
+    clean, problem = sanitize_point_times(times, pts.shape[0])
+    if clean is not None and problem is not None:
+        first = float(np.min(times))
+        clean = clean + (first if abs(first) <= MAX_SWEEP_S else 0.0)
+    elif clean is not None:
+        clean = np.asarray(times, dtype=np.float64)
+    return Scan(scan.name, pts, scan.stamp, labels=labels, point_times=clean), check, problem
 
 
 def _load_pose_file(path: Path, n: int) -> np.ndarray:
@@ -119,14 +143,16 @@ def preprocess_source(
     skipped = 0
     has_point_times = False
     warnings: list[str] = []
+    checks = ScanCheckLog(source.path.name)
 
-    def project_and_write(scan: Scan) -> tuple[Scan, np.ndarray, bool]:
-        """Project and store one scan (runs on a worker thread; the numba kernel releases the GIL)."""
+    def project_and_write(scan: Scan) -> tuple[Scan, np.ndarray, bool, ScanCheck, str | None]:
+        """Check, project and store one scan (runs on a worker thread; the numba kernel releases the GIL)."""
         n = scan.points.shape[0]
         if scan.labels is not None and scan.labels.shape[0] != n:
             raise InputError(source.path, f"scan {scan.name}: {scan.labels.shape[0]} labels for {n} points")
+        scan, check, time_problem = _checked(scan, sensor)
         if writer.is_done(scan.name):
-            return scan, writer.range_image(scan.name), True
+            return scan, writer.range_image(scan.name), True, check, time_problem
         proj = project(scan.points, sensor)
         writer.write_scan(
             scan.name,
@@ -137,15 +163,20 @@ def preprocess_source(
             col=proj.col,
             labels=scan.labels,
             point_times=scan.point_times,
+            copy_points=check.changed,
         )
-        return scan, proj.image, False
+        return scan, proj.image, False, check, time_problem
 
     threads = workers or os.cpu_count() or 1
     with ThreadPoolExecutor(max_workers=threads) as pool, progress.task("preprocess", total=len(source)) as bar:
         # scans are read on this thread and projected ahead on the pool, a bounded number at a time; odometry and
         # the records consume them in order
-        for scan, image, done in _ordered(pool, project_and_write, iter(source), depth=2 * threads):
+        for scan, image, done, check, time_problem in _ordered(
+            pool, project_and_write, iter(source), depth=2 * threads
+        ):
             skipped += done
+            checks.add(scan.name, check)
+            checks.add_times(scan.name, time_problem, scan.point_times is not None)
             has_point_times |= scan.point_times is not None
             stats.add(image)
             if odom is not None:
@@ -159,6 +190,7 @@ def preprocess_source(
     if not records:
         raise InputError(source.path, "holds no scans")
     warnings.extend(getattr(source, "warnings", []))  # log sources: damage, duplicates, missing fields
+    warnings.extend(checks.warnings())  # degenerate scans and point times: one summary each
     check_sensor = getattr(source, "check_sensor", None)
     if check_sensor is not None:
         warnings.extend(check_sensor(sensor))

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import InputError
+from .io.point_times import deskew_fractions, sanitize_point_times
 from .sensors import Sensor
 
 # Raw KITTI scans carry a vertical-angle bias of about 0.205 degrees (kiss-icp's KITTI reader corrects it).
@@ -58,27 +59,38 @@ class KissOdometry:
         self.poses: list[np.ndarray] = []
 
     def register(self, points: np.ndarray, point_times: np.ndarray | None = None) -> np.ndarray:
-        """Register one scan; ``point_times`` (seconds, any offset) enable deskewing. Returns its 4x4 pose."""
-        xyz = np.asarray(points)[:, :3].astype(np.float64)
+        """Register one scan; ``point_times`` (seconds, any offset) enable deskewing. Returns its 4x4 pose.
+
+        The times go through :func:`sanitize_point_times` (unusable ones: no deskewing, an empty time array, so
+        KISS-ICP never divides by a zero span); a scan with no finite point is not handed to KISS-ICP at all:
+        its pose carries the previous motion on (constant velocity).
+        """
+        pts = np.asarray(points)
+        if pts.ndim != 2 or pts.shape[1] < 3:
+            raise InputError(None, f"points must have shape (N, 3+), got {pts.shape}")
+        xyz = pts[:, :3].astype(np.float64)
         keep = np.isfinite(xyz).all(axis=1)
+        if point_times is not None and np.size(point_times) != keep.shape[0]:
+            # kiss-icp's C++ fails on a length mismatch: refuse it here
+            raise InputError(None, f"{np.size(point_times)} point times for {keep.shape[0]} points")
+        times, _problem = sanitize_point_times(point_times, keep.shape[0])
         xyz = xyz[keep]
+        if xyz.shape[0] == 0:
+            return self._carry_over()
         if self.kitti_correction:
             xyz = correct_kitti_scan(xyz)
-        if point_times is not None:
-            t = np.asarray(point_times, dtype=np.float64)
-            # kiss-icp's C++ aborts the whole process on a length mismatch: validate here.
-            if t.shape[0] != keep.shape[0]:
-                raise InputError(None, f"{t.shape[0]} point times for {keep.shape[0]} points")
-            t = t[keep]
-            span = t.max() - t.min() if t.size else 0.0
-            # kiss-icp expects times normalised to [0, 1] within the sweep
-            t = (t - t.min()) / span if span > 0 else np.zeros_like(t)
-        else:
-            t = np.zeros(0, dtype=np.float64)
-        self._icp.register_frame(np.ascontiguousarray(xyz), np.ascontiguousarray(t))
+        t = deskew_fractions(None if times is None else times[keep])
+        self._icp.register_frame(np.ascontiguousarray(xyz), t)
         pose = np.asarray(self._icp.last_pose, dtype=np.float64).copy()
         self.poses.append(pose)
         return pose
+
+    def _carry_over(self) -> np.ndarray:
+        """The pose of an empty scan: the last pose moved on by the last motion (KISS-ICP's own prediction)."""
+        pose = np.asarray(self._icp.last_pose @ self._icp.last_delta, dtype=np.float64)
+        self._icp.last_pose = pose
+        self.poses.append(pose.copy())
+        return pose.copy()
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,9 @@ Layout (format version 1)::
     STORE/index/NNNNNN.npy       (H, W) int32 pixel -> point index (-1 empty)
     STORE/pixels/NNNNNN.npy      (2, N) int16 row and column of every point (-1: invalid point)
     STORE/points/NNNNNN.bin      raw points (KITTI .bin layout), unless the manifest references KITTI files
-    STORE/point_times/NNNNNN.npy per-point time in seconds relative to the scan stamp (when the source has it)
+                                 (then only the scans preprocess filtered, which take precedence)
+    STORE/point_times/NNNNNN.npy per-point time in seconds relative to the scan stamp (when the source has it
+                                 and they are usable: none for a scan whose times were dropped)
     STORE/labels/NNNNNN.label    ground truth (SemanticKITTI raw uint32), when the source has it
     STORE/poses.npy, poses.txt   (N, 4, 4) LiDAR-frame poses, and the same in KITTI text form
     STORE/times.npy              (N,) scan times in seconds
@@ -134,19 +136,20 @@ class SequenceStore:
         return rc[0], rc[1]
 
     def points(self, i: int) -> np.ndarray:
-        """(N, 4) float32 raw points in the scan's original order."""
-        pts = read_bin(self._points_dir / f"{self.names[i]}.bin")
+        """(N, 4) float32 raw points in the scan's original order (degenerate points filtered by preprocess)."""
+        own = self._file("points", i, ".bin")
+        path = own if own.is_file() else self._points_dir / f"{self.names[i]}.bin"
+        pts = read_bin(path)
         if pts.shape[0] != self._npoints[i]:
-            raise StoreError(
-                self._points_dir / f"{self.names[i]}.bin",
-                f"has {pts.shape[0]} points, the store recorded {self._npoints[i]}",
-            )
+            raise StoreError(path, f"has {pts.shape[0]} points, the store recorded {self._npoints[i]}")
         return pts
 
     def point_times(self, i: int) -> np.ndarray | None:
-        if not self.has_point_times:
+        """Per-point times of scan i (seconds relative to its stamp), or None when it has none usable."""
+        path = self._file("point_times", i, ".npy")
+        if not self.has_point_times or not path.is_file():
             return None
-        return np.load(self._file("point_times", i, ".npy"))
+        return np.load(path)
 
     def labels(self, i: int) -> np.ndarray | None:
         """Raw SemanticKITTI labels (uint32) of scan i, or None when the source had none."""
@@ -254,9 +257,13 @@ class StoreWriter:
         col: np.ndarray,
         labels: np.ndarray | None = None,
         point_times: np.ndarray | None = None,
+        copy_points: bool = False,
     ) -> None:
-        """Write one scan's files; the range image goes last so its presence marks completion."""
-        if self.points_ref is None:
+        """Write one scan's files; the range image goes last so its presence marks completion.
+
+        ``copy_points`` writes the points even into a store that references KITTI files (a filtered scan).
+        """
+        if self.points_ref is None or copy_points:
             write_bin(self.root / "points" / f"{name}.bin", points)
         if labels is not None:
             write_label(self.root / "labels" / f"{name}.label", labels)

@@ -185,10 +185,8 @@ class LogSource:
                 self._warn(f"{self.path.name} {self.topic}: {w}")
             if labels_expected and cloud.labels is None:
                 raise InputError(self.path, f"{self.topic} message {i} has no label field (the first one has)")
-            if cloud.points.shape[0] == 0:
-                self._warn(f"{self.path.name} {self.topic}: scans without a valid point skipped")
-                continue
-            if len(self._evidence) < _EVIDENCE_SCANS:
+            # a cloud without a valid point is still a scan: preprocess stores it empty and reports it
+            if len(self._evidence) < _EVIDENCE_SCANS and cloud.points.shape[0] > 0:
                 rows = int(msg.height) if int(msg.height) > 1 else None
                 self._evidence.append(sensor_evidence(cloud.points, ring=cloud.ring, rows=rows))
                 self._intensity_p99.append(float(np.percentile(cloud.points[:, 3], 99)))
