@@ -97,3 +97,29 @@ def is_one_line_error(r: Cli, *names: str) -> bool:
         and all(n in lines[0] for n in names)
         and "Traceback" not in r.err + r.out
     )
+
+
+def degenerate_scans(n: int = 10) -> tuple[list[np.ndarray], dict[int, str]]:
+    """Room scans with the issue's bad scans put in, and what each bad one is."""
+    scans = [room_scan(i)[0] for i in range(n)]
+    scans[2] = np.zeros((0, 4), np.float32)  # a 0-byte .bin
+    scans[3] = scans[3][:5]  # 5 points
+    scans[4] = np.zeros((120_000, 4), np.float32)  # 120,000 points at (0, 0, 0)
+    s = scans[5].copy()
+    s[::7, 0], s[1::7, 1], s[2::7, 3] = np.nan, np.inf, np.nan  # NaN / Inf coordinates and intensity
+    scans[5] = s
+    s = scans[6].copy()
+    s[:100, :3] = 3e38  # 100 points at 3e38 m
+    scans[6] = s
+    scans[7] = np.tile(np.array([[5.0, 5.0, 1.0, 0.5]], np.float32), (120_000, 1))  # one point repeated
+    what = {2: "empty", 3: "5 points", 4: "all at the origin", 5: "NaN/Inf", 6: "3e38 m", 7: "one point repeated"}
+    return scans, what
+
+
+def write_labels(root: Path, scans: list[np.ndarray]) -> None:
+    """Ground truth for every scan: moving (252) where x > 5 m, road (40) elsewhere (NaN x counts as road)."""
+    from sgmos_tools.io.kitti import write_label
+
+    for i, pts in enumerate(scans):
+        with np.errstate(invalid="ignore"):
+            write_label(root / "labels" / f"{i:06d}.label", np.where(pts[:, 0] > 5, 252, 40).astype(np.uint32))
