@@ -6,8 +6,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError
+from .errors import ConfigError, InputError
 from .io.point_times import deskew_fractions, sanitize_point_times
+from .native_guards import native_array, positive
 from .sensors import Sensor
 
 # Raw KITTI scans carry a vertical-angle bias of about 0.205 degrees (kiss-icp's KITTI reader corrects it).
@@ -53,6 +54,11 @@ class KissOdometry:
         cfg.data.deskew = deskew
         # KISSConfig() leaves voxel_size None (kiss-icp's own loader fills it in); the Python API needs it set.
         cfg.mapping.voxel_size = float(voxel_size if voxel_size is not None else cfg.data.max_range / 100.0)
+        positive(cfg.mapping.voxel_size, "KISS-ICP voxel size")
+        if not 0.0 <= cfg.data.min_range < cfg.data.max_range:
+            raise ConfigError(
+                f"KISS-ICP needs 0 <= min_range < max_range, got {cfg.data.min_range}, {cfg.data.max_range}"
+            )
         self.config = cfg
         self.kitti_correction = kitti_correction
         self._icp = KissICP(cfg)
@@ -80,7 +86,12 @@ class KissOdometry:
         if self.kitti_correction:
             xyz = correct_kitti_scan(xyz)
         t = deskew_fractions(None if times is None else times[keep])
-        self._icp.register_frame(np.ascontiguousarray(xyz), t)
+        # the C++ side aborts on NaN (Sophus) and on a times/points length mismatch: check both here
+        xyz = native_array(xyz, "KISS-ICP points", dtype=np.float64, shape=(None, 3), finite=True)
+        t = native_array(t, "KISS-ICP point times", dtype=np.float64, shape=(None,), finite=True)
+        if t.size not in (0, xyz.shape[0]) or (t.size and not (t.min() >= 0.0 and t.max() <= 1.0)):
+            raise InputError(None, f"KISS-ICP point times: {t.size} values in [0, 1] for {xyz.shape[0]} points needed")
+        self._icp.register_frame(xyz, t)
         pose = np.asarray(self._icp.last_pose, dtype=np.float64).copy()
         self.poses.append(pose)
         return pose

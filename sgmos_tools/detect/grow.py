@@ -9,6 +9,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from ..native_guards import native_array
+
 
 @numba.njit(cache=True, nogil=True)
 def grow_kernel(
@@ -61,10 +63,12 @@ def grow_region(
     ranges: np.ndarray, seeds: np.ndarray, blocked: np.ndarray, *, tau0: float, rel: float, steps: int
 ) -> np.ndarray:
     """(H, W) bool moving pixels: seeds plus the pixels reachable from them (see module doc)."""
+    # the kernel walks the three images with one (H, W): they must have that shape (no bounds checks)
+    r = native_array(ranges, "region growing ranges", dtype=np.float32, shape=(None, None))
     return grow_kernel(
-        np.ascontiguousarray(ranges, dtype=np.float32),
-        np.ascontiguousarray(seeds, dtype=np.bool_),
-        np.ascontiguousarray(blocked, dtype=np.bool_),
+        r,
+        native_array(seeds, "region growing seeds", dtype=np.bool_, shape=r.shape),
+        native_array(blocked, "region growing mask", dtype=np.bool_, shape=r.shape),
         float(tau0),
         float(rel),
         int(steps),

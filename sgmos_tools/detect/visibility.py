@@ -13,6 +13,7 @@ import types
 import numba
 import numpy as np
 
+from ..native_guards import native_array
 from ..projection.spherical import make_spherical_pixel, scalar_ops
 from ..sensors import Sensor
 
@@ -124,13 +125,19 @@ def classify(
     """(N,) int8 NONE / FREE / HIT of target points against one query range image."""
     up, down, _ = extended_fov(sensor)
     beam = beam_scale * max(sensor.fov_rad / sensor.H, 2.0 * math.pi / sensor.W)
+    # the kernel indexes the query image by the sensor's pixel of each point, without bounds checks
+    xyz = native_array(xyz, "visibility points", dtype=np.float64, shape=(None, 3))
+    normals = native_array(normals, "visibility normals", dtype=np.float32, shape=(xyz.shape[0], 3))
+    active = native_array(active, "visibility mask", dtype=np.bool_, shape=(xyz.shape[0],))
+    T = native_array(T_query_target, "visibility pose", dtype=np.float64, shape=(4, 4), finite=True)
+    ranges = native_array(query_ranges, "visibility range image", dtype=np.float32, shape=(sensor.H, sensor.W))
     out = np.zeros(xyz.shape[0], dtype=np.int8)
     visibility_kernel(
-        np.ascontiguousarray(xyz, dtype=np.float64),
-        np.ascontiguousarray(normals, dtype=np.float32),
-        np.ascontiguousarray(active, dtype=np.bool_),
-        np.ascontiguousarray(T_query_target, dtype=np.float64),
-        np.ascontiguousarray(query_ranges, dtype=np.float32),
+        xyz,
+        normals,
+        active,
+        T,
+        ranges,
         up,
         down,
         float(sensor.max_range),

@@ -75,5 +75,8 @@ def read_cloud(path: str | Path) -> tuple[np.ndarray, np.ndarray | None]:
     if "positions" not in pc.point:
         raise InputError(path, "not a readable point cloud (no positions)")
     xyz = pc.point.positions.numpy().astype(np.float64)
+    if xyz.ndim != 2 or xyz.shape[1] != 3 or not np.isfinite(xyz).all():
+        # later searches (Open3D) are undefined on NaN positions: refuse the file here, by name
+        raise InputError(path, f"map positions must be finite (N, 3); got {xyz.shape}, some not finite")
     inten = pc.point.intensity.numpy().reshape(-1).astype(np.float64) if "intensity" in pc.point else None
     return xyz, inten

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from ..native_guards import native_array
 from .neighbours import RadiusIndex
 
 BENCHMARK_RADIUS = 0.05
@@ -91,7 +92,7 @@ class MapScorer:
 
         if not self.needs_second_pass or world_xyz.shape[0] == 0:
             return
-        q = o3d.core.Tensor(np.ascontiguousarray(world_xyz, dtype=np.float64))
+        q = o3d.core.Tensor(native_array(world_xyz, "static points", dtype=np.float64, shape=(None, 3), finite=True))
         idx, d2, _ = self._cand_nns.fixed_radius_search(q, self.radius)
         np.minimum.at(self._d_static, idx.numpy().astype(np.int64), d2.numpy().astype(np.float64))
 

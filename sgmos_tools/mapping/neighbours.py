@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..native_guards import native_array, positive
+
 
 class RadiusIndex:
     """Answers 'has this query point a reference point within ``radius``?' for many queries at once."""
@@ -11,11 +13,14 @@ class RadiusIndex:
     def __init__(self, points: np.ndarray, radius: float) -> None:
         import open3d as o3d
 
-        self.radius = float(radius)
-        self.size = int(np.asarray(points).shape[0])
+        self.radius = positive(radius, "search radius")
+        ref_xyz = native_array(
+            np.reshape(points, (-1, 3)), "search points", dtype=np.float64, shape=(None, 3), finite=True
+        )
+        self.size = int(ref_xyz.shape[0])
         self._nns = None
         if self.size:
-            ref = o3d.core.Tensor(np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3))
+            ref = o3d.core.Tensor(ref_xyz)
             self._nns = o3d.core.nns.NearestNeighborSearch(ref)
             if not self._nns.hybrid_index(self.radius):
                 raise RuntimeError("Open3D could not build a radius index")
@@ -24,7 +29,7 @@ class RadiusIndex:
         """(M,) bool: query points with at least one reference point at distance <= radius."""
         import open3d as o3d
 
-        q = np.ascontiguousarray(queries, dtype=np.float64).reshape(-1, 3)
+        q = native_array(np.reshape(queries, (-1, 3)), "query points", dtype=np.float64, shape=(None, 3), finite=True)
         out = np.zeros(q.shape[0], dtype=bool)
         if self._nns is None or q.shape[0] == 0:
             return out

@@ -15,6 +15,7 @@ import numba
 import numpy as np
 
 from ..errors import ConfigError
+from ..native_guards import native_array, same_length
 
 _BITS = 21  # bits per axis in a packed key: +-2^20 voxels (about +-105 km at 0.1 m)
 _HALF = 1 << (_BITS - 1)
@@ -24,7 +25,8 @@ _EMPTY = -1
 
 def voxel_keys(xyz: np.ndarray, voxel: float) -> np.ndarray:
     """Packed int64 key of the fixed-origin voxel holding each point (floor(p / voxel) per axis)."""
-    ijk = np.floor(np.asarray(xyz, dtype=np.float64) / voxel)
+    xyz = native_array(xyz, "map points", dtype=np.float64, shape=(None, 3), finite=True)  # NaN has no voxel
+    ijk = np.floor(xyz / voxel)
     if ijk.size and (ijk.min() < -_HALF or ijk.max() >= _HALF):
         raise ConfigError(
             f"points lie beyond +-{_HALF * voxel:.0f} m of the world origin at voxel {voxel} m; use a larger --voxel"
@@ -163,6 +165,7 @@ class VoxelGrid:
 
     def add(self, xyz: np.ndarray, intensity: np.ndarray, moving: np.ndarray) -> np.ndarray:
         """Accumulate one scan's world-frame points (float64 xyz) with their moving flags; returns their slots."""
+        same_length("map points, intensities and moving flags", xyz, intensity, moving)  # the kernel reads all three
         slots = self.slots(xyz)
         xyzi = np.empty((slots.shape[0], 4), dtype=np.float64)
         xyzi[:, :3] = xyz

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
+from ..native_guards import native_array
 from ..sensors import Sensor
 
 
@@ -35,7 +36,8 @@ def project(points: np.ndarray, sensor: Sensor) -> Projection:
     pts = np.asarray(points)
     if pts.ndim != 2 or pts.shape[1] < 4:
         raise InputError(None, f"points must have shape (N, 4), got {pts.shape}")
-    pts = np.ascontiguousarray(pts[:, :4], dtype=np.float32)
+    # the numba kernel has no bounds checks: (N, 4) float32 C-contiguous in, outputs allocated here to fit
+    pts = native_array(pts[:, :4], "projection points", dtype=np.float32, shape=(None, 4))
     from .numba_kernel import project_kernel
 
     H, W = sensor.H, sensor.W

@@ -11,7 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import InputError
 from ..geometry import invert
+from ..native_guards import native_array
 from ..sensors import Sensor, get_sensor
 from .actor_batch import ActorBatch
 from .kernels import make_rays, make_rays_sweep, sensor_model
@@ -76,10 +78,12 @@ def _raycasting_scene(mesh: Mesh):  # -> o3d.t.geometry.RaycastingScene
 
     scene = o3d.t.geometry.RaycastingScene()
     if mesh.n_triangles:
-        scene.add_triangles(
-            o3d.core.Tensor(np.ascontiguousarray(mesh.vertices, dtype=np.float32)),
-            o3d.core.Tensor(np.ascontiguousarray(mesh.triangles, dtype=np.uint32)),
-        )
+        # Embree reads vertices by the triangles' indices unchecked: indices must lie within the vertices
+        verts = native_array(mesh.vertices, "mesh vertices", dtype=np.float32, shape=(None, 3), finite=True)
+        tris = native_array(mesh.triangles, "mesh triangles", dtype=np.uint32, shape=(None, 3))
+        if tris.size and int(tris.max()) >= verts.shape[0]:
+            raise InputError(None, f"mesh triangles index vertex {int(tris.max())} of {verts.shape[0]}")
+        scene.add_triangles(o3d.core.Tensor(verts), o3d.core.Tensor(tris))
     return scene
 
 
