@@ -47,3 +47,15 @@ def kitti_root(kitti_seq: Path) -> Path:
 def ouster_root() -> Path:
     """Three real Ouster OS-1-128 frames with the sensor's metadata JSON (read-only)."""
     return require_test_data(OUSTER_ROOT / "sequences" / "00", "real Ouster frames").parents[1]
+
+
+def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter) -> None:
+    """Report how many fuzz-catalogue cases ran (tests/fuzz_inputs.py counts them)."""
+    import sys
+
+    fuzz = sys.modules.get("fuzz_inputs")
+    if fuzz is not None and fuzz.CASES:
+        per_test = ", ".join(f"{k}: {v}" for k, v in fuzz.CASES.items())
+        terminalreporter.write_line(f"fuzz catalogue: {sum(fuzz.CASES.values())} cases tried ({per_test})")
+        outcomes = ", ".join(f"{k}: {v}" for k, v in sorted(fuzz.OUTCOMES.items()))
+        terminalreporter.write_line(f"fuzz outcomes: {outcomes}")

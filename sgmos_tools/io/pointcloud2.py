@@ -196,7 +196,8 @@ def decode_cloud(msg: Any, *, scan_stamp_ns: int | None = None) -> DecodedCloud:
     else:
         points[:, 3] = _column(arr, iname)
     # |x| + |y| + |z|: not finite for NaN / inf coordinates, 0 for no-return points
-    l1 = np.abs(points[:, 0]) + np.abs(points[:, 1]) + np.abs(points[:, 2])
+    with np.errstate(over="ignore"):  # 3e38 + 3e38 is inf in float32: such points are dropped as well
+        l1 = np.abs(points[:, 0]) + np.abs(points[:, 1]) + np.abs(points[:, 2])
     keep = np.isfinite(l1) & (l1 > 0)
     dropped = int(n - np.count_nonzero(keep))
     all_kept = dropped == 0
