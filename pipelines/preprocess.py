@@ -19,7 +19,7 @@ from sgmos_tools.io.kitti import read_poses
 from sgmos_tools.io.point_times import MAX_SWEEP_S, sanitize_point_times
 from sgmos_tools.io.source import Scan, ScanSource
 from sgmos_tools.projection import project
-from sgmos_tools.scan_checks import MAX_COORD_M, MIN_POINTS, ScanCheck, ScanCheckLog, check_scan
+from sgmos_tools.scan_checks import MAX_COORD_M, MIN_POINTS, RANGE_MARGIN, ScanCheck, ScanCheckLog, check_scan
 from sgmos_tools.sensors import Sensor
 from sgmos_tools.store import ScanRecord, SequenceStore, StoreWriter
 
@@ -127,7 +127,8 @@ def preprocess_source(
     points_ref = source.points_ref
     params = {"source": source.describe(), "poses": poses_source}
     # a store written before (or with other) scan checks holds other points: resuming it would mix the two
-    params["scan_checks"] = {"min_points": MIN_POINTS, "max_coord_m": MAX_COORD_M, "max_sweep_s": MAX_SWEEP_S}
+    params["scan_checks"] = {"min_points": MIN_POINTS, "max_coord_m": MAX_COORD_M, "range_margin": RANGE_MARGIN}
+    params["scan_checks"]["max_sweep_s"] = MAX_SWEEP_S
     writer = StoreWriter(out, sensor=sensor, params=params, force=force, points_ref=points_ref)
 
     run_icp = poses_source == "kiss-icp" or (report_drift and dataset_poses is not None)

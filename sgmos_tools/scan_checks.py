@@ -1,9 +1,12 @@
 """Degenerate scans and points found before projection and odometry, and the one warning per log about them.
 
 A point is dropped when a channel is NaN / Inf, when it sits at (0, 0, 0) (no return), or when it lies beyond
-the sensor's ``max_range`` or more than ``MAX_COORD_M`` from the sensor on any axis (corrupt values such as
-3e38 m). A scan whose remaining points are fewer than ``MIN_POINTS`` or all the same point is emptied: it is
-stored with no points and odometry carries the previous motion over it.
+``RANGE_MARGIN`` times the sensor's ``max_range`` or more than ``MAX_COORD_M`` from the sensor on any axis
+(corrupt values such as 3e38 m). The margin: a preset's ``max_range`` is where the range image stops, not what
+the sensor can return (the real Ouster OS1-128 frames in the test data reach 247 m against the preset's 120 m,
+2.06 times); points between the two stay in the store and out of the range image, as the projection decides.
+A scan whose remaining points are fewer than ``MIN_POINTS`` or all the same point is emptied: it is stored
+with no points and odometry carries the previous motion over it.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from .sensors import Sensor
 
 MIN_POINTS = 100
 MAX_COORD_M = 1e4
+RANGE_MARGIN = 4.0  # x the sensor's max_range: farther is not a return (see the module docstring)
 SAME_POINT_M = 1e-3  # a scan whose points all fit in a box this size is one point repeated
 
 REASONS = ("non-finite", "at the origin", "beyond range")
@@ -45,7 +49,7 @@ def check_scan(points: np.ndarray, sensor: Sensor) -> ScanCheck:
     origin = finite & (xyz == 0.0).all(axis=1)
     with np.errstate(over="ignore", invalid="ignore"):
         r = np.sqrt(np.einsum("ij,ij->i", xyz, xyz))
-        far = finite & ~origin & ((r > sensor.max_range) | (np.abs(xyz) > MAX_COORD_M).any(axis=1))
+        far = finite & ~origin & ((r > RANGE_MARGIN * sensor.max_range) | (np.abs(xyz) > MAX_COORD_M).any(axis=1))
     keep = finite & ~origin & ~far
     dropped = {
         k: int(v)

@@ -48,7 +48,7 @@ def scan_points(kind: str, seed: int) -> np.ndarray:
         pts[m] = rng.choice(np.array([np.nan, np.inf, -np.inf], np.float32), size=int(m.sum()))
     if kind in {"far", "mixed"}:
         m = rng.random(pts.shape[0]) < 0.1
-        pts[m, : int(rng.integers(1, 4))] = rng.choice(np.array([3e38, -3e38, 2e4, 500.0], np.float32))
+        pts[m, : int(rng.integers(1, 4))] = rng.choice(np.array([3e38, -3e38, 2e4, 500.0, 300.0], np.float32))
     if kind == "mixed":
         pts[rng.random(pts.shape[0]) < 0.1, :3] = 0.0
     return pts

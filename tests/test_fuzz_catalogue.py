@@ -34,6 +34,7 @@ from sgmos_tools.io.pointcloud2 import decode_cloud
 from sgmos_tools.io.source import Scan
 from sgmos_tools.odometry import KissOdometry
 from sgmos_tools.projection import project
+from sgmos_tools.scan_checks import RANGE_MARGIN
 from sgmos_tools.sensors import get_sensor
 
 LIB_CASES = int(os.environ.get("SGMOS_FUZZ_LIB", "150"))
@@ -52,7 +53,7 @@ def _assert_clean(scan: Scan) -> None:
     """What preprocess hands on: finite points within range, times usable or none, labels aligned."""
     pts = scan.points
     assert np.isfinite(pts).all()
-    assert (np.linalg.norm(pts[:, :3].astype(np.float64), axis=1) <= SENSOR_OBJ.max_range).all()
+    assert (np.linalg.norm(pts[:, :3].astype(np.float64), axis=1) <= RANGE_MARGIN * SENSOR_OBJ.max_range).all()
     assert pts.shape[0] == 0 or pts.shape[0] >= 100
     if scan.point_times is not None:
         assert scan.point_times.shape == (pts.shape[0],) and np.isfinite(scan.point_times).all()

@@ -52,7 +52,7 @@ def test_the_store_holds_only_valid_points_and_empty_scans_as_empty(bad_run):
         pts = store.points(i)
         assert pts.shape[0] == store.num_points(i) == store.labels(i).shape[0]
         assert np.isfinite(pts).all()
-        assert (np.linalg.norm(pts[:, :3].astype(np.float64), axis=1) <= store.sensor.max_range).all()
+        assert (np.linalg.norm(pts[:, :3].astype(np.float64), axis=1) <= ROOM).all()
         assert not (pts[:, :3] == 0).all(axis=1).any()
     assert [store.num_points(i) for i in (2, 3, 4, 7)] == [0, 0, 0, 0]
     finite = np.isfinite(scans[5]).all(axis=1)
@@ -117,3 +117,27 @@ def test_every_later_stage_copes_with_empty_scans(bad_run, tmp_path):
         item = ds[i]
         assert torch.isfinite(item["ranges"]).all() and item["target"].shape == (16, 1024)
     assert int(ds.class_counts().sum()) > 0
+
+
+def test_check_scan_reasons_one_by_one():
+    """Each reason on its own, at the limits (library layer; the expected counts are built, not computed)."""
+    from sgmos_tools.scan_checks import MIN_POINTS, RANGE_MARGIN, check_scan
+    from sgmos_tools.sensors import get_sensor
+
+    sensor = get_sensor(SENSOR)  # max_range 100 m
+    base = np.column_stack([np.linspace(3, 30, 200), np.linspace(-5, 5, 200), np.zeros(200), np.ones(200)])
+    pts = base.astype(np.float32)
+    pts[0, :3] = [RANGE_MARGIN * sensor.max_range * 0.99, 0, 0]  # a far but real return: kept
+    pts[1, :3] = [RANGE_MARGIN * sensor.max_range * 1.01, 0, 0]  # beyond range
+    pts[2, :3] = [0, 0, 3e38]
+    pts[3, :3] = 0.0
+    pts[4, 3] = np.nan
+    check = check_scan(pts, sensor)
+    assert check.dropped == {"non-finite": 1, "at the origin": 1, "beyond range": 2} and check.emptied is None
+    assert np.flatnonzero(~check.keep).tolist() == [1, 2, 3, 4]
+    assert check_scan(pts[: MIN_POINTS + 4], sensor).emptied is None  # 100 valid points are enough
+    assert check_scan(pts[: MIN_POINTS + 3], sensor).emptied == f"{MIN_POINTS - 1} valid points (fewer than 100)"
+    assert check_scan(base[:0], sensor).emptied == "no points"
+    same = np.tile(base[:1], (500, 1)) + np.float32(1e-5) * np.arange(500)[:, None] / 500  # within 10 um
+    assert check_scan(same, sensor).emptied == "all 500 points at one place"
+    assert check_scan(base, sensor).keep is None
