@@ -7,12 +7,12 @@ import pytest
 import torch
 from asa_fixtures import CAR, GROUND, WALL, pose, ray_cast
 from network_fixtures import one_torch_thread  # noqa: F401 (autouse)
+from projection_reference import reference_rows_cols
 
 from sgmos_tools import get_sensor, project
 from sgmos_tools.geometry import relative_pose
 from sgmos_tools.io.kitti import calib_tr, camera_to_lidar, read_bin, read_calib, read_poses
 from sgmos_tools.models.asa import asa, asa_targets
-from sgmos_tools.projection.spherical import numpy_pixel
 from sgmos_tools.sensors import Sensor
 
 SMALL = get_sensor("hdl64-512")
@@ -31,10 +31,7 @@ def reference_targets(xyz: np.ndarray, valid: np.ndarray, T: np.ndarray, sensor:
     """Slow obvious ASA targets: nearest range wins, exact ties to the lowest source pixel."""
     p = xyz.reshape(3, -1).astype(np.float64)
     x, y, z = (T[i, 0] * p[0] + T[i, 1] * p[1] + T[i, 2] * p[2] + T[i, 3] for i in range(3))
-    with np.errstate(invalid="ignore"):
-        r, row, col, ok = numpy_pixel()(
-            x, y, z, sensor.fov_up_rad, sensor.fov_down_rad, sensor.H, sensor.W, sensor.min_range, sensor.max_range
-        )
+    r, row, col, ok = reference_rows_cols(x, y, z, sensor)  # method.md's formula, written apart from the code
     ok &= valid.reshape(-1)
     target = (row * sensor.W + col).astype(np.int64)
     out = np.full(p.shape[1], -1, dtype=np.int64)

@@ -1,4 +1,5 @@
-"""The numba projection equals the numpy reference exactly, on real scans and random clouds, edge cases included."""
+"""The numba projection equals an independent reference of method.md's formula exactly, on real scans and random
+clouds, edge cases included."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from projection_reference import reference_project
+from projection_reference import reference_pixel_math, reference_pixels, reference_project
 
 from sgmos_tools import get_sensor, project
 from sgmos_tools.io.kitti import read_bin
@@ -40,6 +41,21 @@ def test_random_clouds_match_reference(seed):
     # many duplicates and ties: the tie rule must agree too
     pts[:500] = pts[500:1000]
     assert_same(pts, Sensor("tiny", 16, 64, 10.0, -30.0))
+
+
+@pytest.mark.parametrize("name", ["hdl64", "os1-128"])
+def test_numpy_reference_equals_the_per_point_math_formula(kitti_seq, name):
+    """The reference itself, checked once more point by point with math.atan2 / math.asin (a sample of a real scan)."""
+    sensor = get_sensor(name)
+    pts = read_bin(kitti_seq / "velodyne" / "000003.bin")[::25]
+    _, row, col, _ = reference_pixels(pts, sensor)
+    want = np.array([reference_pixel_math(float(x), float(y), float(z), sensor) for x, y, z in pts[:, :3]])
+    assert len(want) == len(pts) > 4000
+    np.testing.assert_array_equal(row, want[:, 0])
+    np.testing.assert_array_equal(col, want[:, 1])
+    p = project(pts, sensor)
+    np.testing.assert_array_equal(p.row, want[:, 0])
+    np.testing.assert_array_equal(p.col, want[:, 1])
 
 
 def test_formula_known_pixels():

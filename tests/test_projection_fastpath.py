@@ -9,13 +9,12 @@ import math
 import numba
 import numpy as np
 import pytest
-from projection_reference import reference_project
+from projection_reference import reference_project, reference_uv
 
 from sgmos_tools import get_sensor, project
 from sgmos_tools.io.kitti import read_bin
 from sgmos_tools.projection import numba_kernel
 from sgmos_tools.projection.numba_fast import GUARD, asin_fast, atan2_fast, fast_uv
-from sgmos_tools.projection.spherical import make_spherical_pixel
 from sgmos_tools.sensors import Sensor
 
 
@@ -72,10 +71,8 @@ def test_asin_fast_within_two_ulp_of_libm():
 
 
 def numpy_uv(pts: np.ndarray, s: Sensor) -> tuple[np.ndarray, np.ndarray]:
-    """The continuous (v, u) of the numpy formula: spherical.py with floor and image clamp left out."""
-    ident = lambda a, *_: a  # noqa: E731
-    f = make_spherical_pixel(np.arctan2, np.arcsin, np.sqrt, ident, np.clip, np.isfinite, np.where, ident)
-    _, v, u, _ = f(pts[:, 0], pts[:, 1], pts[:, 2], s.fov_up_rad, s.fov_down_rad, s.H, s.W, 0.0, np.inf)
+    """The continuous (v, u) of method.md's formula, from the independent reference (no floor, no clamp)."""
+    _, v, u = reference_uv(pts[:, 0], pts[:, 1], pts[:, 2], s)
     return v, u
 
 
