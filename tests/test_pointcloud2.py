@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import struct
 from dataclasses import asdict
 
 import numpy as np
@@ -232,3 +233,118 @@ def test_random_layouts_round_trip(
     d = decode_cloud(as_msg(packed))
     np.testing.assert_array_equal(d.points, np.concatenate([xyz, inten[:, None]], 1).astype(np.float32))
     np.testing.assert_allclose(d.point_times, t * 1e-9)
+
+
+# --- clouds encoded by a third party ------------------------------------------------------------------------------
+# sensor_msgs/msg/PointField.msg, written out by hand: code -> (constant name, struct format, numpy type)
+ROS_POINTFIELD = {
+    1: ("INT8", "b", "int8"),
+    2: ("UINT8", "B", "uint8"),
+    3: ("INT16", "h", "int16"),
+    4: ("UINT16", "H", "uint16"),
+    5: ("INT32", "i", "int32"),
+    6: ("UINT32", "I", "uint32"),
+    7: ("FLOAT32", "f", "float32"),
+    8: ("FLOAT64", "d", "float64"),
+}
+
+
+def test_datatype_codes_are_the_ros_message_definition() -> None:
+    """The hand table above equals the constants rosbags generates from PointField.msg, and ours equal both."""
+    from rosbags.typesys import Stores, get_typestore
+
+    from sgmos_tools.io import pointcloud2
+
+    pf = get_typestore(Stores.ROS2_HUMBLE).types["sensor_msgs/msg/PointField"]
+    for code, (name, fmt, np_name) in ROS_POINTFIELD.items():
+        assert getattr(pf, name) == code
+        assert getattr(pointcloud2, name) == code
+        assert np.dtype(DATATYPES[code]) == np.dtype(np_name)
+        assert np.dtype(np_name).itemsize == struct.calcsize("<" + fmt)
+    assert sorted(DATATYPES) == sorted(ROS_POINTFIELD)
+
+
+def rosbags_cloud(
+    fields: list[tuple[str, int, int, int]], rows: list[list[tuple]], point_step: int, big: bool = False, pad: int = 0
+):
+    """A PointCloud2 packed with struct from a hand-laid field table, serialised and read back by rosbags (CDR).
+
+    ``fields``: (name, offset, datatype code, count); ``rows``: per row, per point, one tuple of values per field.
+    """
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    order = ">" if big else "<"
+    data = bytearray()
+    for row in rows:
+        for point in row:
+            buf = bytearray(point_step)
+            for (_, off, code, count), values in zip(fields, point, strict=True):
+                struct.pack_into(order + ROS_POINTFIELD[code][1] * count, buf, off, *values)
+            data += buf
+        data += bytes(pad)
+    t = ts.types
+    msg = t["sensor_msgs/msg/PointCloud2"](
+        header=t["std_msgs/msg/Header"](
+            stamp=t["builtin_interfaces/msg/Time"](sec=1_700_000_000, nanosec=250_000_000), frame_id="lidar"
+        ),
+        height=len(rows),
+        width=len(rows[0]),
+        fields=[t["sensor_msgs/msg/PointField"](name=n, offset=o, datatype=d, count=c) for n, o, d, c in fields],
+        is_bigendian=big,
+        point_step=point_step,
+        row_step=len(rows[0]) * point_step + pad,
+        data=np.frombuffer(bytes(data), dtype=np.uint8),
+        is_dense=True,
+    )
+    raw = ts.serialize_cdr(msg, "sensor_msgs/msg/PointCloud2")
+    return ts.deserialize_cdr(raw, "sensor_msgs/msg/PointCloud2")
+
+
+# values every type holds exactly; negative ones only for the signed types
+_VALUES = {1: [-7, 3, 100], 2: [7, 3, 200], 3: [-300, 5, 30000], 4: [300, 5, 60000], 5: [-70000, 9, 2_000_000]}
+_VALUES |= {6: [70000, 9, 4_000_000_000], 7: [-1.5, 0.25, 1e6], 8: [-2.5e-3, 1.0, 12345.125]}
+
+
+@pytest.mark.parametrize("big", [False, True])
+@pytest.mark.parametrize("code", sorted(ROS_POINTFIELD))
+def test_third_party_cloud_of_each_datatype(code: int, big: bool) -> None:
+    """x, y, z and intensity of one datatype, packed by struct at hand-laid offsets with padding, through rosbags."""
+    size = struct.calcsize(ROS_POINTFIELD[code][1])
+    fields = [("x", 0, code, 1), ("y", size, code, 1), ("z", 2 * size, code, 1), ("intensity", 3 * size + 2, code, 1)]
+    vals = _VALUES[code]
+    pts = [(a, b, c, a) for a, b, c in zip(vals, vals[1:] + vals[:1], vals[2:] + vals[:2], strict=True)]
+    msg = rosbags_cloud(fields, [[tuple((v,) for v in p) for p in pts]], point_step=4 * size + 5, big=big)
+    d = decode_cloud(msg)
+    want = np.array(pts, dtype=np.float64).astype(np.float32)
+    assert d.points.shape == (3, 4)
+    np.testing.assert_array_equal(d.points, want)
+
+
+def test_third_party_organised_cloud_with_times_labels_ring_and_count() -> None:
+    """An Ouster-like layout written by hand: 2 x 3 points, a count-3 field, uint32 t in ns, uint16 ring, label."""
+    fields = [
+        ("x", 0, 7, 1),
+        ("y", 4, 7, 1),
+        ("z", 8, 7, 1),
+        ("normal", 16, 7, 3),
+        ("intensity", 28, 7, 1),
+        ("t", 32, 6, 1),
+        ("ring", 36, 4, 1),
+        ("label", 40, 6, 1),
+    ]
+    rows = []
+    for r in range(2):
+        row = []
+        for c in range(3):
+            i = 3 * r + c
+            row.append(((1.0 + i,), (-2.0 * i,), (0.5,), (0.0, 0.0, 1.0), (10.0 * i,), (i * 1000,), (r,), (252 + i,)))
+        rows.append(row)
+    d = decode_cloud(rosbags_cloud(fields, rows, point_step=48, pad=6))
+    i = np.arange(6)
+    np.testing.assert_array_equal(
+        d.points, np.stack([1.0 + i, -2.0 * i, np.full(6, 0.5), 10.0 * i], 1).astype(np.float32)
+    )
+    np.testing.assert_allclose(d.point_times, i * 1e-6, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(d.ring, [0, 0, 0, 1, 1, 1])
+    np.testing.assert_array_equal(d.labels, 252 + i)
