@@ -323,26 +323,42 @@ def test_undecodable_messages_are_skipped_and_reported(tmp_path: Path) -> None:
         list(open_log(path2, kind="mcap"))
 
 
+def _foxglove_cloud(pts: np.ndarray, inten: np.ndarray, t: np.ndarray, ns: int) -> bytes:
+    """A foxglove.PointCloud serialised by the protobuf runtime (Foxglove's published schema), data laid by hand."""
+    from foxglove_schemas_protobuf.PackedElementField_pb2 import PackedElementField
+    from foxglove_schemas_protobuf.PointCloud_pb2 import PointCloud
+
+    layout = np.dtype(
+        {"names": ["x", "y", "z", "intensity", "t"], "formats": ["<f4", "<f4", "<f4", "u1", "<f8"],
+         "offsets": [0, 4, 8, 13, 24], "itemsize": 40}
+    )  # fmt: skip
+    arr = np.zeros(len(pts), layout)
+    arr["x"], arr["y"], arr["z"], arr["intensity"], arr["t"] = pts[:, 0], pts[:, 1], pts[:, 2], inten, t
+    E = PackedElementField
+    msg = PointCloud(frame_id="lidar", point_stride=40, data=arr.tobytes())
+    msg.timestamp.seconds, msg.timestamp.nanos = divmod(ns, 1_000_000_000)
+    table = [("x", 0, E.FLOAT32), ("y", 4, E.FLOAT32), ("z", 8, E.FLOAT32), ("intensity", 13, E.UINT8)]
+    for name, off, typ in [*table, ("t", 24, E.FLOAT64)]:
+        msg.fields.add(name=name, offset=off, type=typ)
+    return msg.SerializeToString()
+
+
 def test_foxglove_pointcloud_in_mcap(tmp_path: Path) -> None:
-    """foxglove.PointCloud (protobuf) messages read like PointCloud2 (own NumericType numbering, stride padding)."""
-    from sgmos_tools.io.foxglove_cloud import SCHEMA_NAME, decode_pointcloud, encode_pointcloud
+    """foxglove.PointCloud (protobuf) messages encoded by the protobuf runtime read like PointCloud2 (own NumericType
+    numbering, stride padding)."""
+    from sgmos_tools.io.foxglove_cloud import SCHEMA_NAME
 
     pts, _ring, sweep = spinning_cloud(8, 30)
     pts[5, 0] = np.nan
     keep = np.isfinite(pts).all(axis=1)
-    cols = {"x": pts[:, 0], "y": pts[:, 1], "z": pts[:, 2], "intensity": (pts[:, 3] * 255).astype(np.uint8)}
-    cols["t"] = sweep.astype(np.float64)
-    packed = pack_cloud(cols, point_step=40)
+    inten = (pts[:, 3] * 255).astype(np.uint8)
     path = tmp_path / "fox.mcap"
     with McapScanWriter(path) as w:
         log = w._log
         log.foreign_channel("/cloud", SCHEMA_NAME, "protobuf", b"", "protobuf")
         for i in range(3):
             ns = 1_700_000_000_000_000_000 + (2 - i) * 100_000_000  # written newest first
-            data = encode_pointcloud(packed.fields, packed.point_step, packed.data, ns, "lidar")
-            log.write_raw("/cloud", SCHEMA_NAME, data, ns)
-    msg = decode_pointcloud(encode_pointcloud(packed.fields, packed.point_step, packed.data, 5, "lidar"))
-    assert [f.datatype for f in msg.fields] == [f.datatype for f in packed.fields] and msg.width == pts.shape[0]
+            log.write_raw("/cloud", SCHEMA_NAME, _foxglove_cloud(pts, inten, sweep.astype(np.float64), ns), ns)
     info = log_info(path)
     assert info["default_topic"] == "/cloud" and info["topics"][0]["type"] == SCHEMA_NAME
     src = open_log(path, kind="mcap")
@@ -350,5 +366,33 @@ def test_foxglove_pointcloud_in_mcap(tmp_path: Path) -> None:
     assert [round(g.stamp - T0, 3) for g in got] == [0.0, 0.1, 0.2]
     for g in got:
         np.testing.assert_array_equal(g.points[:, :3], pts[keep, :3])
-        np.testing.assert_array_equal(g.points[:, 3], cols["intensity"][keep].astype(np.float32))
+        np.testing.assert_array_equal(g.points[:, 3], inten[keep].astype(np.float32))
         np.testing.assert_array_equal(g.point_times, sweep[keep])
+
+
+def test_foxglove_encoder_is_read_by_the_protobuf_runtime() -> None:
+    """Our encode_pointcloud parses with the protobuf runtime into the fields, types, stamp and bytes given."""
+    from foxglove_schemas_protobuf.PackedElementField_pb2 import PackedElementField as E
+    from foxglove_schemas_protobuf.PointCloud_pb2 import PointCloud
+
+    from sgmos_tools.io.foxglove_cloud import decode_pointcloud, encode_pointcloud
+    from sgmos_tools.io.pointcloud2 import DATATYPES, PointField
+
+    # every PointField datatype, with the NumericType name the Foxglove schema gives it
+    names = {1: "INT8", 2: "UINT8", 3: "INT16", 4: "UINT16", 5: "INT32", 6: "UINT32", 7: "FLOAT32", 8: "FLOAT64"}
+    fields, off = [], 0
+    for code in sorted(names):
+        fields.append(PointField(f"f{code}", off, code, 1))
+        off += np.dtype(DATATYPES[code]).itemsize
+    data = bytes(range(off)) * 2
+    ns = 1_700_000_000_123_456_789
+    msg = PointCloud.FromString(encode_pointcloud(fields, off, data, ns, "lidar"))
+    assert [(f.name, f.offset, E.NumericType.Name(f.type)) for f in msg.fields] == [
+        (f.name, f.offset, names[f.datatype]) for f in fields
+    ]
+    assert (msg.timestamp.seconds, msg.timestamp.nanos, msg.frame_id) == (1_700_000_000, 123_456_789, "lidar")
+    assert (msg.point_stride, msg.data) == (off, data)
+    # and the decoder maps the runtime's own encoding of those fields back onto the PointField codes
+    back = decode_pointcloud(msg.SerializeToString())
+    assert [(f.name, f.offset, f.datatype) for f in back.fields] == [(f.name, f.offset, f.datatype) for f in fields]
+    assert back.width == 2 and back.data == data
