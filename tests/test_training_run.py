@@ -28,19 +28,54 @@ def stores(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     return make_store(root / "train", frames=12, seed=7).root, make_store(root / "val", frames=4, seed=8).root
 
 
-def test_two_epochs_lower_the_loss_and_keep_the_best(stores, tmp_path: Path) -> None:
+def test_two_epochs_lower_the_loss_and_record_the_best(stores, tmp_path: Path) -> None:
     train_root, val_root = stores
     out = tmp_path / "ckpt.pt"
     r = train([train_root], out, val=val_root, epochs=2, augment=False, **FAST)
     losses = [h["loss"] for h in r.history]
     assert len(losses) == 2 and losses[1] < losses[0]
     assert r.class_weights[0] == 0 and r.class_weights[2] > r.class_weights[1] > 0
+    vals = [h["val"] for h in r.history]
+    assert r.best_val == max(vals) and r.history[r.best_epoch - 1]["val"] == r.best_val
     model, meta = load_checkpoint(out)
     assert meta["provenance"]["epoch"] == r.best_epoch
     assert meta["provenance"]["val"] == pytest.approx(r.best_val)
     assert model.width == 4 and model.sensor.H == 16
     state = load_state(state_path_for(out))
     assert state["epoch"] == 2 and len(state["history"]) == 2
+
+
+def test_the_best_epochs_weights_are_the_ones_saved(stores, tmp_path: Path, monkeypatch) -> None:
+    """A scripted validation makes epoch 1 of 3 the best: the checkpoint holds the weights as they were then."""
+    import sgmos_tools.pipelines.train as train_mod
+
+    train_root, val_root = stores
+    seen: list[dict[str, torch.Tensor]] = []
+    scores = [0.6, 0.2, 0.4]
+
+    def scripted(*_args, **_kw):
+        def validate(model):
+            seen.append({k: v.detach().clone() for k, v in model.state_dict().items()})
+            return scores[len(seen) - 1]
+
+        return validate
+
+    monkeypatch.setattr(train_mod, "make_validator", scripted)
+    out = tmp_path / "best.pt"
+    r = train([train_root], out, val=val_root, epochs=3, augment=False, **FAST)
+    assert len(seen) == 3 and r.best_epoch == 1 and r.best_val == 0.6
+    saved, meta = load_checkpoint(out)
+    assert meta["provenance"]["epoch"] == 1
+    got = saved.state_dict()
+    assert got.keys() == seen[0].keys()
+    for k, v in seen[0].items():
+        assert torch.equal(got[k], v), k
+    # and the run went on: the final weights differ from the saved ones
+    assert any(not torch.equal(got[k], seen[2][k]) for k in got if got[k].is_floating_point())
+
+
+def _weights(path: Path) -> dict[str, torch.Tensor]:
+    return load_state(state_path_for(path))["model"]
 
 
 def test_resume_continues_from_the_state(stores, tmp_path: Path) -> None:
@@ -53,6 +88,31 @@ def test_resume_continues_from_the_state(stores, tmp_path: Path) -> None:
     assert [h["epoch"] for h in second.history] == [1, 2]
     assert second.history[0]["loss"] == pytest.approx(first.history[0]["loss"])
     assert load_state(state_path_for(out))["epoch"] == 2
+
+
+@pytest.mark.parametrize("augment", [False, True])
+def test_resumed_run_equals_an_uninterrupted_one(stores, tmp_path: Path, augment: bool) -> None:
+    """Weights after 2 epochs, fixed seed: 1 epoch + resume gives the uninterrupted run's weights and losses.
+
+    CPU, one thread: both runs do the same float operations in the same order, so the weights agree to float
+    rounding (atol 1e-6; measured difference 0 on this machine)."""
+    train_root, _ = stores
+    whole = tmp_path / "whole.pt"
+    a = train([train_root], whole, epochs=2, augment=augment, seed=3, **FAST)
+    part = tmp_path / "part.pt"
+    train([train_root], part, epochs=1, augment=augment, seed=3, **FAST)
+    after_one = _weights(part)
+    torch.manual_seed(12345)  # whatever the process did in between must not matter
+    torch.rand(7)
+    b = train([train_root], part, epochs=2, resume=state_path_for(part), augment=augment, seed=3, **FAST)
+    assert b.resumed_from == 1
+    assert [h["loss"] for h in b.history] == pytest.approx([h["loss"] for h in a.history], rel=1e-6)
+    wa, wb = _weights(whole), _weights(part)
+    assert wa.keys() == wb.keys()
+    for k in wa:
+        torch.testing.assert_close(wb[k], wa[k], rtol=0, atol=1e-6, msg=k)
+    # and the second epoch did move the weights (the comparison is not of the first epoch's weights twice)
+    assert any((wb[k] - after_one[k]).abs().max() > 1e-4 for k in wb if wb[k].is_floating_point())
 
 
 def test_semantic_stage_trains_only_the_semantic_module(stores, tmp_path: Path) -> None:

@@ -134,6 +134,23 @@ def load_state(path: str | Path) -> dict[str, Any]:
     return state
 
 
+def _get_rng() -> dict[str, Any]:
+    """The global torch RNG states (dropout, the loader's base seed), so a resumed epoch draws what it would have."""
+    return {
+        "torch": torch.get_rng_state(),
+        "cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else [],
+    }
+
+
+def _set_rng(rng: dict[str, Any] | None) -> None:
+    """Restore what :func:`_get_rng` saved (states written before it existed resume with the current RNG)."""
+    if not rng:
+        return
+    torch.set_rng_state(rng["torch"])
+    if rng.get("cuda") and torch.cuda.is_available() and len(rng["cuda"]) == torch.cuda.device_count():
+        torch.cuda.set_rng_state_all(rng["cuda"])
+
+
 def run_training(
     model: nn.Module,
     train_ds: MOSDataset,
@@ -175,6 +192,7 @@ def run_training(
         outcome.history = [EpochRecord(**h) for h in resume.get("history", [])]
         outcome.best_val = resume.get("best_val")
         outcome.best_epoch = resume.get("best_epoch")
+        _set_rng(resume.get("rng"))
 
     for epoch in range(outcome.start_epoch, cfg.epochs):
         t0 = time.perf_counter()
@@ -242,6 +260,7 @@ def run_training(
                     "history": [asdict(h) for h in outcome.history],
                     "best_val": outcome.best_val,
                     "best_epoch": outcome.best_epoch,
+                    "rng": _get_rng(),
                     **(extra_state or {}),
                 },
             )
