@@ -181,8 +181,28 @@ def test_cli_train_one_epoch(stores, tmp_path: Path) -> None:
     assert out.is_file() and "best validation" in res.stderr
 
 
+@pytest.mark.parametrize("n", [12, 11])
+def test_ranks_take_disjoint_halves_of_every_epoch(n: int) -> None:
+    """The sampler the loop uses: 2 ranks split each epoch into halves that cover every item; they overlap only in
+    the one item padded onto an odd length; a new epoch reshuffles."""
+    from sgmos_tools.training.distributed import DistInfo
+    from sgmos_tools.training.loop import epoch_sampler
+
+    ds = list(range(n))
+    cfg = TrainConfig(epochs=2, seed=5)
+    for epoch in range(2):
+        halves = [list(epoch_sampler(ds, cfg, DistInfo(rank=r, world=2), epoch)) for r in range(2)]
+        assert [len(h) for h in halves] == [(n + 1) // 2] * 2
+        assert set(halves[0]) | set(halves[1]) == set(ds)
+        assert len(set(halves[0]) & set(halves[1])) == n % 2
+    e0 = [list(epoch_sampler(ds, cfg, DistInfo(rank=0, world=2), e)) for e in range(2)]
+    assert e0[0] != e0[1]
+    single = list(epoch_sampler(ds, cfg, DistInfo(), 0))
+    assert sorted(single) == ds and single != ds
+
+
 def test_distributed_data_parallel_on_cpu(stores, tmp_path: Path) -> None:
-    """Two gloo processes under torchrun: each trains on half of every epoch, rank 0 writes."""
+    """Two gloo processes under torchrun train one epoch (each on its half, see the sampler test); rank 0 writes."""
     train_root, _ = stores
     out = tmp_path / "ddp.pt"
     cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_port", "29571"]

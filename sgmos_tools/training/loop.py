@@ -151,6 +151,16 @@ def _set_rng(rng: dict[str, Any] | None) -> None:
         torch.cuda.set_rng_state_all(rng["cuda"])
 
 
+def epoch_sampler(ds: Any, cfg: TrainConfig, dist: DistInfo, epoch: int) -> Any:
+    """This process's items of one epoch, shuffled from (seed, epoch): all of them, or under DDP this rank's share
+    (the ranks' shares are disjoint but for the padding that evens out a length not divisible by the world)."""
+    if dist.enabled:
+        sampler = DistributedSampler(ds, dist.world, dist.rank, shuffle=True, seed=cfg.seed)
+        sampler.set_epoch(epoch)
+        return sampler
+    return RandomSampler(ds, generator=torch.Generator().manual_seed(cfg.seed * 1000 + epoch))
+
+
 def run_training(
     model: nn.Module,
     train_ds: MOSDataset,
@@ -197,11 +207,7 @@ def run_training(
     for epoch in range(outcome.start_epoch, cfg.epochs):
         t0 = time.perf_counter()
         train_ds.set_epoch(epoch)
-        if dist.enabled:
-            sampler: Any = DistributedSampler(train_ds, dist.world, dist.rank, shuffle=True, seed=cfg.seed)
-            sampler.set_epoch(epoch)
-        else:
-            sampler = RandomSampler(train_ds, generator=torch.Generator().manual_seed(cfg.seed * 1000 + epoch))
+        sampler = epoch_sampler(train_ds, cfg, dist, epoch)
         loader = DataLoader(
             train_ds,
             batch_size=cfg.batch,
