@@ -10,7 +10,7 @@ import pytest
 from sgmos_tools.cli.main import app
 from sgmos_tools.pipelines.segment import segment, segment_store
 from sgmos_tools.pipelines.train import train
-from training_fixtures import TINY, make_store, torch_one_thread  # noqa: F401 (autouse fixture)
+from training_fixtures import TINY, make_store, scan_permutation, torch_one_thread  # noqa: F401 (autouse fixture)
 from typer.testing import CliRunner
 
 from sgmos_tools.errors import CheckpointError, ConfigError, StoreError
@@ -36,6 +36,17 @@ def test_writes_every_scan_in_point_order(setup, tmp_path: Path) -> None:
     out = tmp_path / "pred"
     r = segment_store(store, out, model_path=ckpt, device="cpu", batch=2, save_prob=True)
     assert r.scans == 5 and r.skipped == 0 and r.out_dir == out
+    # the same scans with their points shuffled: every point's label and probability follow the point
+    shuffled = make_store(tmp_path / "shuffled", frames=5, seed=11, permute=3)
+    out2 = tmp_path / "pred-shuffled"
+    segment_store(shuffled, out2, model_path=ckpt, device="cpu", batch=2, save_prob=True)
+    assert len(store.names) == len(shuffled.names) == 5
+    for t, name in enumerate(store.names):
+        perm = scan_permutation(t, store.num_points(t), 3)
+        prob = np.load(out / f"{name}.prob.npy")
+        assert not np.array_equal(prob[perm], prob)  # the figure tells points apart, so a wrong order shows
+        np.testing.assert_array_equal(np.load(out2 / f"{name}.prob.npy"), prob[perm])
+        np.testing.assert_array_equal(read_label(out2 / f"{name}.label"), read_label(out / f"{name}.label")[perm])
     total = moving = 0
     for t, name in enumerate(store.names):
         lab = read_label(out / f"{name}.label")
@@ -54,7 +65,9 @@ def test_batch_size_does_not_change_the_result(setup, tmp_path: Path) -> None:
     store_root, ckpt, _ = setup
     segment_store(store_root, tmp_path / "a", model_path=ckpt, device="cpu", batch=1)
     segment_store(store_root, tmp_path / "b", model_path=ckpt, device="cpu", batch=4)
-    for f in sorted((tmp_path / "a").glob("*.label")):
+    files = sorted((tmp_path / "a").glob("*.label"))
+    assert [f.name for f in files] == [f"{i:06d}.label" for i in range(5)]
+    for f in files:
         np.testing.assert_array_equal(read_label(f), read_label(tmp_path / "b" / f.name))
 
 

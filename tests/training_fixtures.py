@@ -79,12 +79,23 @@ def render(i: int, seed: int, sensor: Sensor = TINY) -> tuple[np.ndarray, np.nda
     return pts, lab[ok], pose
 
 
-def make_store(root: Path, frames: int = 8, seed: int = 0, sensor: Sensor = TINY) -> SequenceStore:
-    """A finished store of ``frames`` synthetic scans with ground-truth labels and exact poses."""
+def scan_permutation(i: int, n: int, permute: int) -> np.ndarray:
+    """The order make_store(permute=...) gives scan i's n points: out[j] = original[perm[j]]."""
+    return np.random.default_rng([permute, i]).permutation(n)
+
+
+def make_store(
+    root: Path, frames: int = 8, seed: int = 0, sensor: Sensor = TINY, permute: int | None = None
+) -> SequenceStore:
+    """A finished store of ``frames`` synthetic scans with ground-truth labels and exact poses; with ``permute``
+    every scan's points (and labels) are shuffled by :func:`scan_permutation`."""
     writer = StoreWriter(root, sensor=sensor, params={"source": f"synthetic seed {seed}", "frames": frames})
     records, poses = [], []
     for i in range(frames):
         pts, lab, pose = render(i, seed, sensor)
+        if permute is not None:
+            perm = scan_permutation(i, pts.shape[0], permute)
+            pts, lab = pts[perm], lab[perm]
         proj = project(pts, sensor)
         name = f"{i:06d}"
         writer.write_scan(name, points=pts, image=proj.image, index=proj.index, row=proj.row, col=proj.col, labels=lab)
