@@ -40,6 +40,35 @@ def test_predictions_cover_every_point_in_order_and_resume(kitti_store, tmp_path
     np.testing.assert_array_equal(read_prediction(out, "000003"), labels["000003"])
 
 
+def test_labels_follow_the_points_when_a_scan_is_shuffled(kitti_seq, kitti_store, tmp_path):
+    """The six real scans with every scan's points shuffled: each point keeps its label and probability."""
+    import shutil
+
+    from sgmos_tools.io.kitti import read_bin, write_bin
+
+    seq = tmp_path / "shuffled" / "sequences" / "00"
+    (seq / "velodyne").mkdir(parents=True)
+    for f in ("calib.txt", "poses.txt", "times.txt"):
+        shutil.copy(kitti_seq / f, seq / f)
+    perms = []
+    for i in range(6):
+        pts = read_bin(kitti_seq / "velodyne" / f"{i:06d}.bin")
+        perms.append(np.random.default_rng(i).permutation(len(pts)))
+        write_bin(seq / "velodyne" / f"{i:06d}.bin", pts[perms[-1]])
+    (res,) = preprocess_input(seq, tmp_path / "store", sensor="hdl64-512", poses="dataset")
+    a = segment_geometric(kitti_store, tmp_path / "a", near=3, far=0)
+    b = segment_geometric(res.store, tmp_path / "b", near=3, far=0)
+    assert a.scans == b.scans == 6 and a.moving_points == b.moving_points > 0
+    order_shows = 0
+    for i, n in enumerate(kitti_store.names):
+        want = read_prediction(tmp_path / "a", n)
+        order_shows += not np.array_equal(want[perms[i]], want)  # scans with moving and static points
+        np.testing.assert_array_equal(read_prediction(tmp_path / "b", n), want[perms[i]])
+        prob = np.load(tmp_path / "a" / f"{n}.prob.npy")
+        np.testing.assert_array_equal(np.load(tmp_path / "b" / f"{n}.prob.npy"), prob[perms[i]])
+    assert order_shows >= 5  # measured: scans 0-4 hold moving points, scan 5 none
+
+
 def test_other_settings_refused_unless_forced(kitti_store, tmp_path):
     out = tmp_path / "pred"
     segment_geometric(kitti_store, out, near=2, far=0)

@@ -64,7 +64,9 @@ def test_run_from_a_simulated_mcap_log(sim_seq, tmp_path):
     assert xyz.shape[0] == seq["map_points"] > 1000
 
 
-def test_run_with_a_checkpoint_uses_the_network(sim_seq, tmp_path):
+@pytest.mark.parametrize(("forced", "raw"), [(1, 9), (2, 251)])
+def test_run_with_a_checkpoint_uses_the_network(sim_seq, tmp_path, forced: int, raw: int):
+    """A checkpoint whose MOS logits are a constant bias towards one class: every point gets that class's label."""
     import torch
 
     from sgmos_tools.models.checkpoint import save_checkpoint
@@ -72,17 +74,24 @@ def test_run_with_a_checkpoint_uses_the_network(sim_seq, tmp_path):
     from sgmos_tools.sensors import get_sensor
 
     torch.manual_seed(0)
-    ckpt = tmp_path / "tiny.pt"
-    save_checkpoint(ckpt, SGMOS(get_sensor("hdl64-512"), 2, width=4).eval(), provenance={"test": "untrained"})
+    model = SGMOS(get_sensor("hdl64-512"), 2, width=4).eval()
+    with torch.no_grad():
+        model.mos.logits.weight.zero_()
+        model.mos.logits.bias.fill_(-20.0)
+        model.mos.logits.bias[forced] = 20.0
+    ckpt = tmp_path / "forced.pt"
+    save_checkpoint(ckpt, model, provenance={"test": f"logits forced to class {forced}"})
     out = tmp_path / "out"
     args = [str(sim_seq), "--out", str(out), "--sensor", "hdl64-512", "--poses", "dataset", "--frames", "0:2"]
     rep = _run([*args, "--model", str(ckpt), "--device", "cpu"])
     (seq,) = rep["sequences"]
     assert seq["method"] == "network" and seq["scans"] == 2
     store = open_store(out / "store")
+    assert len(store.names) == 2
     for i, name in enumerate(store.names):
-        assert read_prediction(store.predictions_dir, name, expected=store.num_points(i)).size > 0
-    assert (out / "map.ply").is_file()
+        pred = read_prediction(store.predictions_dir, name, expected=store.num_points(i))
+        assert pred.size == store.num_points(i) > 1000
+        np.testing.assert_array_equal(np.unique(pred), [raw])
 
 
 def test_run_reports_bad_input_in_one_line(tmp_path):

@@ -96,8 +96,11 @@ class GeometricDetector:
         hit = self._samples.get(i)
         if hit is None:
             xyz = self.store.points(i)[:, :3].astype(np.float64)
-            row, _ = self.store.pixels(i)
-            idx = np.flatnonzero((row >= 0) & (np.linalg.norm(xyz, axis=1) >= self.params.ego_range))
+            row, col = self.store.pixels(i)
+            r = np.linalg.norm(xyz, axis=1)
+            idx = np.flatnonzero((row >= 0) & (r >= self.params.ego_range))
+            # taken in pixel order (then range), not file order, so a shuffled scan refines to the same pose
+            idx = idx[np.lexsort((r[idx], col[idx], row[idx]))]
             step = max(1, idx.size // max(self.params.refine_points, 1))
             hit = xyz[idx[::step]]
             self._samples[i] = hit
