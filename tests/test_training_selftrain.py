@@ -32,6 +32,11 @@ def test_self_training_from_geometric_labels(tmp_path: Path) -> None:
     prov = meta["provenance"]
     assert prov["labels"] == "geometric" and prov["confidence"] == 0.2
     assert prov["class_weights"][2] > prov["class_weights"][1]
+    # the student learnt from the teacher's labels, which differ from the ground truth the store also holds
+    from sgmos_tools.training.dataset import PointLabels
+
+    assert prov["class_weights"] == _weights_from(store, PointLabels(store, geo, confidence=0.2))
+    assert prov["class_weights"] != _weights_from(store, PointLabels(store))
     # a second run reuses the geometric labels (resumable), it does not recompute them
     stamps = {f.name: f.stat().st_mtime_ns for f in labels}
     res = CliRunner().invoke(app, [*cmd, "--out", str(tmp_path / "again.pt"), *ARGS])
@@ -39,13 +44,29 @@ def test_self_training_from_geometric_labels(tmp_path: Path) -> None:
     assert {f.name: f.stat().st_mtime_ns for f in geo.glob("*.label")} == stamps
 
 
+def _weights_from(store, labels) -> list[float]:
+    from sgmos_tools.training.dataset import MOSDataset
+    from sgmos_tools.training.loss import class_weights
+
+    return class_weights(MOSDataset([store], labels=[labels], n_scans=2).class_counts()).tolist()
+
+
 def test_training_on_a_predictions_folder(tmp_path: Path) -> None:
+    """Labels that differ from the ground truth (the parked car and the left buildings called moving, the driving
+    cars static): the run's class weights are those of the folder's labels, not of the store's ground truth."""
+    from sgmos_tools.training.dataset import PointLabels
+
     store = make_store(tmp_path / "store", frames=4, seed=4)
     folder = tmp_path / "mine"
     folder.mkdir()
+    differ = 0
     for t, name in enumerate(store.names):
-        raw = np.where(store.labels(t) == 252, 251, 9).astype(np.uint32)
+        gt = store.labels(t)
+        left = store.points(t)[:, 1] > 7.5
+        raw = np.where((gt == 10) | ((gt == 50) & left), 251, 9).astype(np.uint32)
+        differ += int(((raw == 251) != (gt == 252)).sum())
         (folder / f"{name}.label").write_bytes(raw.tobytes())
+    assert differ > 1000
     r = train(
         [store.root],
         tmp_path / "f.pt",
@@ -57,7 +78,9 @@ def test_training_on_a_predictions_folder(tmp_path: Path) -> None:
         device="cpu",
         augment=False,
     )
-    assert r.class_weights[2] > 0 and len(r.history) == 1
+    assert len(r.history) == 1 and r.class_weights[2] > 0
+    mine, truth = _weights_from(store, PointLabels(store, folder)), _weights_from(store, PointLabels(store))
+    assert r.class_weights == mine and mine != truth
     # a labels file of the wrong length names the file
     (folder / "000001.label").write_bytes(b"\0" * 8)
     res = CliRunner().invoke(
