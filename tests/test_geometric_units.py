@@ -92,14 +92,25 @@ def test_pose_moves_points_into_the_query_frame():
     assert _classify(p, _image(10.0), T=T)[0] == FREE
 
 
-def test_normals_of_a_flat_ground_point_up():
+def test_normals_are_signed_away_from_the_sensor():
+    """Normals are perpendicular to a surface and all point the same way: away from the sensor (the cross product's
+    order; the detector uses |cos| only). Flat ground below: -z; a wall ahead at x = 10: +x. Signed, no abs()."""
     xs, ys = np.meshgrid(np.linspace(-30, 30, 300), np.linspace(-30, 30, 300))
     pts = np.stack([xs.ravel(), ys.ravel(), np.full(xs.size, -1.73), np.zeros(xs.size)], 1).astype(np.float32)
     pts = pts[np.hypot(pts[:, 0], pts[:, 1]) > 3]
     n = range_image_normals(project(pts, SENSOR).image)
     ok = ~np.isnan(n[..., 0])
     assert ok.sum() > 1000
-    assert np.median(np.abs(n[ok][:, 2])) > 0.99
+    # measured (deterministic grid): 9404 of 9436 ground normals (99.66 %) have z < -0.99; 32 (0.34 %, in rows 27,
+    # 29 and 63, where the row neighbour falls back across a gap) point up: harmless, the detector uses |cos|
+    assert (n[ok][:, 2] < -0.99).mean() > 0.995
+    assert (n[ok][:, 2] > 0).mean() < 0.005
+    ys2, zs = np.meshgrid(np.linspace(-10, 10, 400), np.linspace(-1.5, 2, 100))
+    wall = np.stack([np.full(ys2.size, 10.0), ys2.ravel(), zs.ravel(), np.zeros(ys2.size)], 1).astype(np.float32)
+    nw = range_image_normals(project(wall, SENSOR).image)
+    okw = ~np.isnan(nw[..., 0])
+    assert okw.sum() > 500
+    assert (nw[okw][:, 0] > 0.99).mean() > 0.99 and not (nw[okw][:, 0] < 0).any()
 
 
 def test_grow_follows_similar_range_and_stops_at_blocked_or_jumps():
