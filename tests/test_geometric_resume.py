@@ -23,7 +23,7 @@ def kitti_store(kitti_seq: Path, tmp_path_factory: pytest.TempPathFactory):
 def test_predictions_cover_every_point_in_order_and_resume(kitti_store, tmp_path):
     out = tmp_path / "pred"
     first = segment_geometric(kitti_store, out, near=3, far=0)
-    assert first.scans == 6 and first.skipped == 0
+    assert first.scans == 6 and first.skipped == 0 and len(kitti_store.names) == 6
     assert first.total_points == sum(kitti_store.num_points(i) for i in range(6))
     labels = {n: read_prediction(out, n, expected=kitti_store.num_points(i)) for i, n in enumerate(kitti_store.names)}
     for i, n in enumerate(kitti_store.names):

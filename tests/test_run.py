@@ -36,6 +36,7 @@ def test_run_kitti_folder_to_predictions_and_map(sim_seq, tmp_path):
     assert seq["scans"] == FRAMES and seq["method"] == "geometric" and seq["resumed_scans"] == 0
     assert 0.0 < seq["moving_fraction"] < 0.5
     store = open_store(out / "store")
+    assert len(store.names) == FRAMES
     moving = 0
     for i, name in enumerate(store.names):
         pred = read_prediction(store.predictions_dir, name, expected=store.num_points(i))

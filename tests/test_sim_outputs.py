@@ -170,6 +170,7 @@ def test_mcap_with_sweep_motion_carries_per_point_times(tmp_path):
     with (out / "sim.mcap").open("rb") as f:
         msgs = [m for _s, c, _m, m in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages()
                 if c.topic == "/points"]  # fmt: skip
+    assert len(msgs) == 2  # one cloud per frame, so the loop below cannot pass on an empty log
     for i, msg in enumerate(msgs):
         arr = _cloud_array(msg)
         frame = sim.render_frame(i)
