@@ -52,7 +52,7 @@ def mutated_source(path: Path, mid) -> str:
 
 def run_tests(root: Path, files: list[str], timeout: float) -> tuple[str, float]:
     """'killed', 'survived' or 'timeout' for the sources as they are now under ``root``."""
-    files = [f for f in files if (root / f).exists()]
+    files = [f for f in files if (root / f.partition("::")[0]).exists()]  # a file, or a file::test
     if not files:
         raise SystemExit(f"none of the test files is under {root}")
     cache = tempfile.mkdtemp(prefix="nbc-")

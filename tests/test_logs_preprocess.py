@@ -70,7 +70,9 @@ def test_preprocess_log_with_kiss_icp(tmp_path: Path, kitti_seq: Path) -> None:
     [res] = preprocess_input(path, tmp_path / "S", sensor="hdl64-512")
     assert res.poses_source == "kiss-icp" and len(res.store) == 3 and not res.store.has_labels
     step = np.linalg.norm(res.store.poses[2, :3, 3] - res.store.poses[1, :3, 3])
-    assert 0.5 < step < 1.2  # the car moves about 0.86 m per frame
+    # measured 0.7344 m in two runs (KISS-ICP is deterministic here); the ground truth is 0.860 m: on its first
+    # three scans KISS-ICP's step comes out 15 % short (0.690-0.743 m over the six scans). The band is that spread.
+    assert step == pytest.approx(0.734, abs=0.05)
     assert not any("beam" in w for w in res.warnings)
 
 

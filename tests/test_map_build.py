@@ -44,7 +44,7 @@ def test_ground_truth_labels_leave_no_moving_point(store, tmp_path: Path, voxel:
     r = build_map(store, out, labels="ground-truth", voxel=voxel)
     e = evaluate_map(out, store)
     assert e["DA"] == 100.0 and e["ghost_points"] == 0 and e["ghost_map_points"] == 0
-    assert e["SA"] >= 99.0
+    assert e["SA"] == 100.0  # exact: every ground-truth static point is in (or within 5 cm of) the map
     assert e["dynamic_points"] > 0 and e["static_points"] > 5 * e["dynamic_points"]
     assert r.map_points == e["map_points"]
     if voxel == 0:
@@ -56,8 +56,10 @@ def test_predicted_labels_report_their_scores(store, tmp_path: Path) -> None:
     r = build_map(store, out, voxel=0.02)  # default: the store's predictions
     assert r.labels == "predictions"
     e = evaluate_map(out, store)
-    assert 70.0 < e["DA"] < 100.0  # 15 % of the moving points were missed on purpose
-    assert e["SA"] < 100.0  # 1 % of static points were flagged moving
+    # 15 % of the moving points were missed on purpose, 1 % of static points flagged moving. Measured with the
+    # fixture's seed 0: DA 81.67, SA 99.344; over prediction seeds 0-3: DA 80.52-81.67, SA 99.317-99.394
+    assert e["DA"] == pytest.approx(81.67, abs=1.5)
+    assert e["SA"] == pytest.approx(99.34, abs=0.1)
     assert e["AA"] == pytest.approx(math.sqrt(e["SA"] * e["DA"]))
     assert e["ghost_points"] == e["dynamic_kept"] > 0
     assert e["ghost_map_points"] > 0

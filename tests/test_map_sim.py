@@ -22,11 +22,12 @@ def test_ground_truth_map_is_clean(sim_store, tmp_path: Path, voxel: float) -> N
     build_map(sim_store, out, labels="ground-truth", voxel=voxel)
     e = evaluate_map(out, sim_store)
     assert e["dynamic_points"] > 1000  # the sequence has traffic
-    assert e["SA"] >= 99.0
+    assert e["SA"] == 100.0  # exact
     assert e["ghost_map_points"] == 0 and e["DA_nn"] == 100.0  # no moving point is left in the map
     # the benchmark's radius rule also counts moving points within 5 cm of static ones (tyres on the road,
-    # a pedestrian who stood still in other scans) as kept, so it stays a little under 100 %
-    assert 97.0 <= e["DA"] <= 100.0
+    # a pedestrian who stood still in other scans) as kept, so it stays a little under 100 %: measured 99.406
+    # (voxel 0) and 99.411 (voxel 0.02) on this deterministic sequence; the band allows other float rounding
+    assert e["DA"] == pytest.approx(99.41, abs=0.1)
 
 
 def test_predicted_labels_report_scores_and_dilate_helps(sim_store, tmp_path: Path) -> None:
@@ -37,8 +38,10 @@ def test_predicted_labels_report_scores_and_dilate_helps(sim_store, tmp_path: Pa
     build_map(sim_store, plain, voxel=0.0)
     build_map(sim_store, dilated, voxel=0.0, dilate=0.3)
     a, b = evaluate_map(plain, sim_store), evaluate_map(dilated, sim_store)
+    # measured (deterministic sequence and detector): DA 79.89 / 93.15, SA 99.954 / 99.946 without / with dilate
+    assert a["DA"] == pytest.approx(79.9, abs=1.0) and b["DA"] == pytest.approx(93.1, abs=1.0)
     for e in (a, b):
-        assert 0 < e["DA"] < 100 and 90 < e["SA"] <= 100
+        assert e["SA"] == pytest.approx(99.95, abs=0.05)
         assert e["AA"] == pytest.approx(math.sqrt(e["SA"] * e["DA"]))
         assert e["ghost_map_points"] > 0 and e["labels"] == "predictions"
     assert b["DA"] > a["DA"] and b["ghost_map_points"] < a["ghost_map_points"]

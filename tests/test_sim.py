@@ -63,7 +63,9 @@ def test_noisy_range_is_the_hit_plus_bounded_noise_along_the_ray(noisy):
     r = np.linalg.norm(f.points[:, :3].astype(np.float64), axis=1)
     err = r - f.hit_range
     assert np.abs(err).max() <= 3 * noisy.noise.range_std + 1e-4
-    assert 0.5 * noisy.noise.range_std < err.std() < 1.5 * noisy.noise.range_std
+    # measured std / range_std over frames 3-6: 1.0024, 1.0017, 0.9962, 0.9977 (~31,700 points each, so the
+    # estimate's own noise is 1 / sqrt(2 N) = 0.4 %); the band is five times that
+    assert err.std() == pytest.approx(noisy.noise.range_std, rel=0.02)
     unit = f.points[:, :3] / r[:, None]
     np.testing.assert_allclose(unit, noisy.directions[f.ray], atol=1e-5)
     assert ((f.points[:, 3] >= 0) & (f.points[:, 3] <= 1)).all()
