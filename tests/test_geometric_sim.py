@@ -3,7 +3,8 @@ structure alone.
 
 Measured with the defaults on this sequence (seed 2, 24 scans, hdl64-512, dataset poses): moving IoU 90.3 %,
 126 of 134 actor views found, 0.00 % of parked-car points and 0.08 % of static-structure points labelled moving.
-The floors and ceilings below leave room for changes to the simulated town.
+The same figures came out again with this code (the sequence and detector are deterministic, so the run-to-run
+noise is zero); the bands below allow a few points of float rounding, not a different result.
 """
 
 from __future__ import annotations
@@ -23,10 +24,9 @@ from sgmos_tools.metrics import ConfusionMOS
 from sgmos_tools.sensors import get_sensor
 
 SEED, FRAMES = 2, 24  # seed 7 is held apart for the README's report; 0-1 were used for tuning
-IOU_FLOOR = 0.80
-FOUND_FLOOR = 0.85
-FP_PARKED_CEILING = 0.005
-FP_STRUCTURE_CEILING = 0.003
+IOU = 0.903  # measured 0.9029
+FOUND = (126, 134)  # actor views found, of those with >= 30 points
+FP_STRUCTURE = 493 / 629_135  # measured 0.078 %; parked cars: 0 of 84,726 points
 
 
 @pytest.fixture(scope="module")
@@ -59,7 +59,7 @@ def test_moving_iou_above_floor(sim_store, predicted):
         raw, _, _, _ = _scan(sim_store, predicted, i)
         conf.add(read_prediction(predicted, sim_store.names[i]), raw)
     assert conf.as_dict()["gt_moving"] > 10_000  # the sequence really has moving actors
-    assert conf.iou_moving >= IOU_FLOOR
+    assert conf.iou_moving == pytest.approx(IOU, abs=0.005)
 
 
 def test_parked_cars_and_structure_stay_static(sim_store, predicted):
@@ -72,8 +72,8 @@ def test_parked_cars_and_structure_stay_static(sim_store, predicted):
             fp[key][0] += int(np.count_nonzero(pred[m] == MOS_MOVING))
             fp[key][1] += int(np.count_nonzero(m))
     assert fp["car"][1] > 10_000 and fp["structure"][1] > 100_000
-    assert fp["car"][0] / fp["car"][1] <= FP_PARKED_CEILING
-    assert fp["structure"][0] / fp["structure"][1] <= FP_STRUCTURE_CEILING
+    assert fp["car"][0] == 0
+    assert fp["structure"][0] / fp["structure"][1] == pytest.approx(FP_STRUCTURE, rel=0.1)
 
 
 def test_most_moving_actors_are_found(sim_store, predicted):
@@ -87,8 +87,8 @@ def test_most_moving_actors_are_found(sim_store, predicted):
             if m.sum() >= 30:
                 total += 1
                 found += int(np.mean(pred[m] == MOS_MOVING) >= 0.5)
-    assert total > 50
-    assert found / total >= FOUND_FLOOR
+    assert total == FOUND[1]
+    assert found == pytest.approx(FOUND[0], abs=2)
 
 
 def test_probabilities_agree_with_classes(sim_store, predicted):
