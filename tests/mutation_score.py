@@ -7,6 +7,7 @@ is a kill too) or run past the timeout. Numba caches a kernel keyed on its own f
 run gets an empty NUMBA_CACHE_DIR. Run it on a copy of the repository (it rewrites the sources while it runs)::
 
     python tests/mutation_score.py --root /tmp/copy --sample 20 --out scores.json
+    python tests/mutation_score.py --root /tmp/copy-later --survivors-of scores.json --out after.json
 """
 
 from __future__ import annotations
@@ -69,12 +70,20 @@ def run_tests(root: Path, files: list[str], timeout: float) -> tuple[str, float]
     return status, time.perf_counter() - t0
 
 
-def score_module(root: Path, module: str, sample: int, seed: int) -> dict:
-    """Test a seeded sample of one module's mutants; the file is restored whatever happens."""
+def score_module(root: Path, module: str, sample: int, seed: int, earlier: dict | None = None) -> dict:
+    """Test a seeded sample of one module's mutants; the file is restored whatever happens.
+
+    With ``earlier`` (this module's result of a run with fewer tests) only its survivors are tested again; its
+    killed mutants count as killed (the tests only grew), so before and after judge the very same mutants."""
     path = root / module
     original = path.read_text()
     ids = mutants(path)
     picked = sorted(random.Random(seed).sample(range(len(ids)), min(sample, len(ids)))) if sample else range(len(ids))
+    kept: list[dict] = []
+    if earlier is not None:
+        assert earlier["mutants"] == len(ids), "the module changed since the earlier run"
+        kept = [dict(r, status=r["status"] + " (earlier)") for r in earlier["results"] if r["status"] != "survived"]
+        picked = [r["index"] for r in earlier["results"] if r["status"] == "survived"]
     base, base_s = run_tests(root, TESTS[module], timeout=3600)
     if base != "survived":
         raise SystemExit(f"{module}: the tests fail without a mutation ({base})")
@@ -93,6 +102,7 @@ def score_module(root: Path, module: str, sample: int, seed: int) -> dict:
             print(f"{module} #{i} line {ids[i].line_number + 1}: {status} ({secs:.0f} s)", flush=True)
     finally:
         path.write_text(original)
+    results = sorted(kept + results, key=lambda r: r["index"])
     killed = sum(r["status"] != "survived" for r in results)
     return {
         "module": module,
@@ -114,14 +124,16 @@ def main() -> None:
     ap.add_argument("--modules", nargs="*", default=list(TESTS))
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--tests", nargs="*", default=[], help="MODULE=FILE,FILE: other test files for a module")
+    ap.add_argument("--survivors-of", type=Path, help="an earlier run's json: test only its survivors again")
     a = ap.parse_args()
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(1))  # so a stopped run restores the file it mutated
     for spec in a.tests:
         module, _, files = spec.partition("=")
         TESTS[module] = files.split(",")
     out = json.loads(a.out.read_text()) if a.out.exists() else {}
+    earlier = json.loads(a.survivors_of.read_text()) if a.survivors_of else {}
     for m in a.modules:
-        out[m] = score_module(a.root.resolve(), m, a.sample, a.seed)
+        out[m] = score_module(a.root.resolve(), m, a.sample, a.seed, earlier.get(m) if a.survivors_of else None)
         a.out.write_text(json.dumps(out, indent=1))
         print(f"== {m}: {out[m]['killed']}/{out[m]['tested']} killed ({out[m]['score']} %)", flush=True)
 
