@@ -134,6 +134,33 @@ def load_state(path: str | Path) -> dict[str, Any]:
     return state
 
 
+def _get_rng() -> dict[str, Any]:
+    """The global torch RNG states (dropout, the loader's base seed), so a resumed epoch draws what it would have."""
+    return {
+        "torch": torch.get_rng_state(),
+        "cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else [],
+    }
+
+
+def _set_rng(rng: dict[str, Any] | None) -> None:
+    """Restore what :func:`_get_rng` saved (states written before it existed resume with the current RNG)."""
+    if not rng:
+        return
+    torch.set_rng_state(rng["torch"])
+    if rng.get("cuda") and torch.cuda.is_available() and len(rng["cuda"]) == torch.cuda.device_count():
+        torch.cuda.set_rng_state_all(rng["cuda"])
+
+
+def epoch_sampler(ds: Any, cfg: TrainConfig, dist: DistInfo, epoch: int) -> Any:
+    """This process's items of one epoch, shuffled from (seed, epoch): all of them, or under DDP this rank's share
+    (the ranks' shares are disjoint but for the padding that evens out a length not divisible by the world)."""
+    if dist.enabled:
+        sampler = DistributedSampler(ds, dist.world, dist.rank, shuffle=True, seed=cfg.seed)
+        sampler.set_epoch(epoch)
+        return sampler
+    return RandomSampler(ds, generator=torch.Generator().manual_seed(cfg.seed * 1000 + epoch))
+
+
 def run_training(
     model: nn.Module,
     train_ds: MOSDataset,
@@ -175,15 +202,12 @@ def run_training(
         outcome.history = [EpochRecord(**h) for h in resume.get("history", [])]
         outcome.best_val = resume.get("best_val")
         outcome.best_epoch = resume.get("best_epoch")
+        _set_rng(resume.get("rng"))
 
     for epoch in range(outcome.start_epoch, cfg.epochs):
         t0 = time.perf_counter()
         train_ds.set_epoch(epoch)
-        if dist.enabled:
-            sampler: Any = DistributedSampler(train_ds, dist.world, dist.rank, shuffle=True, seed=cfg.seed)
-            sampler.set_epoch(epoch)
-        else:
-            sampler = RandomSampler(train_ds, generator=torch.Generator().manual_seed(cfg.seed * 1000 + epoch))
+        sampler = epoch_sampler(train_ds, cfg, dist, epoch)
         loader = DataLoader(
             train_ds,
             batch_size=cfg.batch,
@@ -242,6 +266,7 @@ def run_training(
                     "history": [asdict(h) for h in outcome.history],
                     "best_val": outcome.best_val,
                     "best_epoch": outcome.best_epoch,
+                    "rng": _get_rng(),
                     **(extra_state or {}),
                 },
             )
