@@ -7,6 +7,7 @@ from typing import Annotated
 import typer
 
 from . import build_map, evaluate, evaluate_map, import_weights, info, preprocess, render, run, segment, simulate, train
+from . import export as export_cmd
 
 app = typer.Typer(
     name="sgmos-tools",
@@ -36,6 +37,7 @@ app.command("train", rich_help_panel=MODEL)(train.train)
 app.command("evaluate", rich_help_panel=MODEL)(evaluate.evaluate)
 app.command("import-weights", rich_help_panel=MODEL)(import_weights.import_weights)
 app.command("run", rich_help_panel=DATA)(run.run)
+app.command("export", rich_help_panel=MAP)(export_cmd.export)
 
 
 def _version(value: bool) -> None:

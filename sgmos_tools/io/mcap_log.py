@@ -21,6 +21,14 @@ from .ros_msgs import POINTCLOUD2, POSE_STAMPED, cloud_message, pose_message, sc
 from .source import Scan
 
 _ENCODING = {"ros2": ("cdr", "ros2msg"), "ros1": ("ros1", "ros1msg")}
+# A latched topic (its last message goes to late subscribers): rosbag2's QoS metadata for ROS 2, ROS 1's flag.
+_LATCHED_QOS = (
+    "- history: 3\n  depth: 0\n  reliability: 1\n  durability: 1\n  deadline:\n    sec: 2147483647\n"
+    "    nsec: 4294967295\n  lifespan:\n    sec: 2147483647\n    nsec: 4294967295\n  liveliness: 1\n"
+    "  liveliness_lease_duration:\n    sec: 2147483647\n    nsec: 4294967295\n"
+    "  avoid_ros_namespace_conventions: false\n"
+)
+_LATCHED = {"ros2": {"offered_qos_profiles": _LATCHED_QOS}, "ros1": {"latching": "1"}}
 
 
 class McapLogWriter:
@@ -43,13 +51,15 @@ class McapLogWriter:
         self._channels: dict[str, int] = {}
         self._seq: dict[str, int] = {}
 
-    def channel(self, topic: str, typename: str) -> int:
+    def channel(self, topic: str, typename: str, *, latched: bool = False) -> int:
+        """The channel id of ``topic`` (registered on first use; ``latched`` marks it as ROS latching does)."""
         if topic not in self._channels:
             if typename not in self._schemas:
                 name, text = schema_text(typename, self.profile)
                 self._schemas[typename] = self._writer.register_schema(name, _ENCODING[self.profile][1], text.encode())
+            meta = _LATCHED[self.profile] if latched else {}
             self._channels[topic] = self._writer.register_channel(
-                topic, _ENCODING[self.profile][0], self._schemas[typename]
+                topic, _ENCODING[self.profile][0], self._schemas[typename], metadata=meta
             )
         return self._channels[topic]
 
@@ -61,15 +71,15 @@ class McapLogWriter:
             self._channels[topic] = self._writer.register_channel(topic, encoding, sid)
         return self._channels[topic]
 
-    def write_raw(self, topic: str, typename: str, data: bytes, log_time_ns: int) -> None:
+    def write_raw(self, topic: str, typename: str, data: bytes, log_time_ns: int, *, latched: bool = False) -> None:
         """Write already serialised bytes (tests use this for malformed messages)."""
-        cid = self.channel(topic, typename)
+        cid = self.channel(topic, typename, latched=latched)
         seq = self._seq.get(topic, 0)
         self._seq[topic] = seq + 1
         self._writer.add_message(cid, log_time=log_time_ns, data=data, publish_time=log_time_ns, sequence=seq)
 
-    def write(self, topic: str, typename: str, msg: Any, log_time_ns: int) -> None:
-        self.write_raw(topic, typename, serialize(msg, typename, self.profile), log_time_ns)
+    def write(self, topic: str, typename: str, msg: Any, log_time_ns: int, *, latched: bool = False) -> None:
+        self.write_raw(topic, typename, serialize(msg, typename, self.profile), log_time_ns, latched=latched)
 
     def close(self) -> None:
         self._writer.finish()
@@ -132,9 +142,9 @@ class McapScanWriter:
         msg = pose_message(pose, stamp, self.world_frame, self.profile)
         self._log.write(self.pose_topic, POSE_STAMPED, msg, seconds_to_ns(stamp))
 
-    def write_message(self, topic: str, typename: str, msg: Any, log_time: float) -> None:
-        """Any other rosbags message (e.g. /tf, odometry) on its own topic."""
-        self._log.write(topic, typename, msg, seconds_to_ns(log_time))
+    def write_message(self, topic: str, typename: str, msg: Any, log_time: float, *, latched: bool = False) -> None:
+        """Any other rosbags message (e.g. /tf, odometry) on its own topic; ``latched`` for a map or a path."""
+        self._log.write(topic, typename, msg, seconds_to_ns(log_time), latched=latched)
 
     def close(self) -> None:
         self._log.close()

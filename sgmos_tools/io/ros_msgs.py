@@ -18,15 +18,21 @@ POINTCLOUD2 = "sensor_msgs/msg/PointCloud2"
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
 ODOMETRY = "nav_msgs/msg/Odometry"
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"
+PATH = "nav_msgs/msg/Path"
 POSE_TYPES = (POSE_STAMPED, ODOMETRY, TF_MESSAGE)
+# rosbags' Noetic store lacks tf2_msgs; its ROS 1 definition (the md5 ROS 1 tools expect follows from it)
+_TF_MESSAGE_ROS1 = "geometry_msgs/TransformStamped[] transforms\n"
 
 
 @functools.cache
 def typestore(profile: str = "ros2") -> Any:
     """rosbags' type store of the profile: 'ros2' (Humble) or 'ros1' (Noetic)."""
-    from rosbags.typesys import Stores, get_typestore
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-    return get_typestore(Stores.ROS1_NOETIC if profile == "ros1" else Stores.ROS2_HUMBLE)
+    ts = get_typestore(Stores.ROS1_NOETIC if profile == "ros1" else Stores.ROS2_HUMBLE)
+    if TF_MESSAGE not in ts.types:
+        ts.register(get_types_from_msg(_TF_MESSAGE_ROS1, TF_MESSAGE))
+    return ts
 
 
 def normalize_type(name: str) -> str:
@@ -123,6 +129,37 @@ def pose_message(pose: np.ndarray, stamp: float, frame_id: str, profile: str = "
             orientation=ts.types["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3]),
         ),
     )
+
+
+def _pose_parts(ts: Any, pose: np.ndarray) -> tuple[Any, Any]:
+    """(translation, quaternion message) of a 4x4 pose."""
+    pose = np.asarray(pose, dtype=np.float64)
+    q = matrix_to_quaternion(pose[:3, :3])
+    return pose[:3, 3], ts.types["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3])
+
+
+def tf_message(pose: np.ndarray, stamp: float, parent: str, child: str, profile: str = "ros2") -> Any:
+    """A tf2_msgs/TFMessage holding one transform parent <- child (the 4x4 ``pose``)."""
+    ts = typestore(profile)
+    t, q = _pose_parts(ts, pose)
+    tr = ts.types["geometry_msgs/msg/Transform"](
+        translation=ts.types["geometry_msgs/msg/Vector3"](x=t[0], y=t[1], z=t[2]), rotation=q
+    )
+    stamped = ts.types["geometry_msgs/msg/TransformStamped"](
+        header=header(ts, stamp, parent), child_frame_id=child, transform=tr
+    )
+    return ts.types[TF_MESSAGE](transforms=[stamped])
+
+
+def path_message(poses: np.ndarray, stamps: np.ndarray, frame_id: str, profile: str = "ros2") -> Any:
+    """A nav_msgs/Path of every pose (4x4, frame ``frame_id`` <- sensor) at its stamp; header at the first stamp."""
+    ts = typestore(profile)
+    stamps = np.asarray(stamps, dtype=np.float64)
+    items = [
+        pose_message(P, float(t), frame_id, profile, seq=k) for k, (P, t) in enumerate(zip(poses, stamps, strict=True))
+    ]
+    first = float(stamps[0]) if len(stamps) else 0.0
+    return ts.types[PATH](header=header(ts, first, frame_id), poses=items)
 
 
 def _g(obj: Any, name: str) -> Any:

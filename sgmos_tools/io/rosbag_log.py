@@ -28,6 +28,24 @@ def bag_paths(path: Path) -> Path:
     return path
 
 
+def _latched_qos() -> Any:
+    """The QoS rosbag2 records for a latched (transient-local) publisher."""
+    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+
+    never = QosTime(2147483647, 4294967295)
+    return Qos(
+        QosHistory.UNKNOWN,
+        0,
+        QosReliability.RELIABLE,
+        QosDurability.TRANSIENT_LOCAL,
+        never,
+        never,
+        QosLiveliness.AUTOMATIC,
+        never,
+        avoid_ros_namespace_conventions=False,
+    )
+
+
 class RosbagBackend:
     """Streams raw messages of a ROS 1 or ROS 2 bag in rosbags' (log time) order; decodes on demand."""
 
@@ -120,14 +138,20 @@ class BagScanWriter:
         self._conns: dict[str, Any] = {}
         self._count = 0
 
-    def _conn(self, topic: str, typename: str) -> Any:
+    def _conn(self, topic: str, typename: str, latched: bool) -> Any:
         if topic not in self._conns:
-            self._conns[topic] = self._writer.add_connection(topic, typename, typestore=self._ts)
+            kw: dict[str, Any] = {}
+            if latched and self.profile == "ros1":
+                kw["latching"] = 1
+            elif latched:
+                kw["offered_qos_profiles"] = [_latched_qos()]
+            self._conns[topic] = self._writer.add_connection(topic, typename, typestore=self._ts, **kw)
         return self._conns[topic]
 
-    def write_message(self, topic: str, typename: str, msg: Any, log_time: float) -> None:
+    def write_message(self, topic: str, typename: str, msg: Any, log_time: float, *, latched: bool = False) -> None:
+        """Any rosbags message on its own topic (/tf, a path); ``latched`` marks the topic as ROS latching does."""
         data = serialize(msg, typename, self.profile)
-        self._writer.write(self._conn(topic, typename), seconds_to_ns(log_time), data)
+        self._writer.write(self._conn(topic, typename, latched), seconds_to_ns(log_time), data)
 
     def write_cloud(self, packed: PackedCloud, stamp: float, *, log_time: float | None = None) -> None:
         msg = cloud_message(packed, stamp, self.frame_id, self.profile, seq=self._count)
