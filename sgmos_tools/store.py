@@ -10,6 +10,7 @@ Layout (format version 1)::
     STORE/point_times/NNNNNN.npy per-point time in seconds relative to the scan stamp (when the source has it)
     STORE/labels/NNNNNN.label    ground truth (SemanticKITTI raw uint32), when the source has it
     STORE/poses.npy, poses.txt   (N, 4, 4) LiDAR-frame poses, and the same in KITTI text form
+    STORE/poses.tum              the same poses with the scan times in TUM format (for evo)
     STORE/times.npy              (N,) scan times in seconds
     STORE/predictions/           written by `segment` (NNNNNN.label, 9 static / 251 moving)
 
@@ -33,6 +34,7 @@ import numpy as np
 from .errors import StoreError
 from .io.atomic import atomic_save_npy, atomic_write_text
 from .io.kitti import read_bin, read_label, write_bin, write_label, write_poses
+from .io.tum import write_tum
 from .sensors import Sensor
 
 STORE_FORMAT = "sgmos-store"
@@ -217,7 +219,7 @@ class StoreWriter:
     def _wipe(self) -> None:
         for sub in ("range", "index", "pixels", "points", "labels", "point_times", "predictions"):
             shutil.rmtree(self.root / sub, ignore_errors=True)
-        for f in ("poses.npy", "poses.txt", "times.npy", MANIFEST):
+        for f in ("poses.npy", "poses.txt", "poses.tum", "times.npy", MANIFEST):
             (self.root / f).unlink(missing_ok=True)
 
     def _write_manifest(self, extra: dict[str, Any]) -> None:
@@ -284,6 +286,7 @@ class StoreWriter:
             raise StoreError(self.root, f"got {poses.shape[0]} poses for {len(scans)} scans")
         atomic_save_npy(self.root / "poses.npy", poses)
         write_poses(self.root / "poses.txt", poses)
+        write_tum(self.root / "poses.tum", times, poses)
         atomic_save_npy(self.root / "times.npy", np.asarray(times, dtype=np.float64))
         self._write_manifest(
             {
