@@ -48,6 +48,13 @@ TimeOpt = Annotated[
 ]
 FramesOpt = Annotated[str | None, typer.Option(help="Only scans A:B (Python slice of the scan list).")]
 WorkersOpt = Annotated[int, typer.Option(help="Threads that project and write scans (0: one per core).")]
+ThreadsOpt = Annotated[
+    int,
+    typer.Option(
+        "--threads",
+        help="Torch CPU threads (0: torch's default, one per core). 1 was fastest on a busy 2-core machine (README).",
+    ),
+]
 
 
 def stderr_console() -> Any:

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from .common import ForceOpt, JsonOpt, OptionalSensorOpt, guarded, stdout_console
+from .common import ForceOpt, JsonOpt, OptionalSensorOpt, ThreadsOpt, guarded, stdout_console
 
 
 @guarded
@@ -28,6 +28,7 @@ def import_weights(
         int | None, typer.Option("--width", help="Width of a fresh MOS module (default: the semantic one's).")
     ] = None,
     seed: Annotated[int, typer.Option(help="Seed of a fresh MOS module's initial weights.")] = 0,
+    threads: ThreadsOpt = 1,
     force: ForceOpt = False,
     json: JsonOpt = False,
 ) -> None:
@@ -43,6 +44,10 @@ def import_weights(
       sgmos-tools import-weights SalsaNext.pth --mos trained.pt --out ckpt.pt
     """
     from sgmos_tools.pipelines.import_weights import import_weights as run
+
+    from sgmos_tools.training.threads import set_threads
+
+    set_threads(threads)
 
     r = run(src, out, sensor=sensor, n_scans=scans, mos=mos, mos_width=width, seed=seed, force=force)
     data = {

@@ -18,6 +18,7 @@ from .common import (
     QuietOpt,
     SensorOpt,
     SequenceOpt,
+    ThreadsOpt,
     TopicOpt,
     WorkersOpt,
     guarded,
@@ -53,6 +54,7 @@ def run(
         typer.Option("--geo", help="Geometric-method parameter KEY=VALUE (repeatable), e.g. --geo near=15."),
     ] = None,
     device: DeviceOpt = "auto",
+    threads: ThreadsOpt = 1,
     workers: WorkersOpt = 0,
     force: ForceOpt = False,
     json_out: JsonOpt = False,
@@ -69,6 +71,9 @@ def run(
     from sgmos_tools.pipelines.run import run_all
 
     from sgmos_tools.detect import parse_overrides
+    from sgmos_tools.training.threads import set_threads
+
+    set_threads(threads)
 
     console = stderr_console()
     result = run_all(

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from .common import DeviceOpt, ForceOpt, QuietOpt, StoreArg, guarded, stderr_console
+from .common import DeviceOpt, ForceOpt, QuietOpt, StoreArg, ThreadsOpt, guarded, stderr_console
 
 
 @guarded
@@ -24,6 +24,7 @@ def segment(
         typer.Option(help="network (needs --model) or geometric (model-free); default: network when --model is given."),
     ] = None,
     device: DeviceOpt = "auto",
+    threads: ThreadsOpt = 1,
     batch: Annotated[int, typer.Option(help="Scans per network batch.")] = 4,
     workers: Annotated[int, typer.Option(help="DataLoader workers reading range images ahead.")] = 0,
     out: Annotated[
@@ -44,6 +45,10 @@ def segment(
     """
     from sgmos_tools.pipelines.progress import RichProgress
     from sgmos_tools.pipelines.segment import segment as run_segment
+
+    from sgmos_tools.training.threads import set_threads
+
+    set_threads(threads)
 
     console = stderr_console()
     r = run_segment(

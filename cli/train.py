@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from .common import DeviceOpt, OptionalSensorOpt, QuietOpt, guarded, stderr_console
+from .common import DeviceOpt, OptionalSensorOpt, QuietOpt, ThreadsOpt, guarded, stderr_console
 
 
 @guarded
@@ -44,6 +44,7 @@ def train(
     batch: Annotated[int, typer.Option(help="Samples per batch (per process under torchrun).")] = 8,
     workers: Annotated[int, typer.Option(help="DataLoader worker processes.")] = 2,
     device: DeviceOpt = "auto",
+    threads: ThreadsOpt = 1,
     resume: Annotated[
         Path | None, typer.Option(help="Continue from a training state (OUT's .state.pt, written each epoch).")
     ] = None,
@@ -69,9 +70,13 @@ def train(
       sgmos-tools train stores/mine --labels geometric --epochs 20 --out mine.pt       # self-training
     """
     from sgmos_tools.pipelines.progress import RichProgress
+    from sgmos_tools.pipelines.train import VAL_METRIC
     from sgmos_tools.pipelines.train import train as run_train
 
     from sgmos_tools.training.distributed import world_from_env
+    from sgmos_tools.training.threads import set_threads
+
+    set_threads(threads)
 
     console = stderr_console()
     main_rank = world_from_env().main
@@ -99,7 +104,7 @@ def train(
     )
     if not main_rank:
         return
-    best = "-" if r.best_val is None else f"{100 * r.best_val:.2f}"
+    best = "- (no --val)" if r.best_val is None else f"{VAL_METRIC.get(stage, '')} {100 * r.best_val:.2f} %"
     console.print(
         f"train: {len(r.history)} epochs ({r.resumed_from} resumed) in {r.seconds:.0f} s; best validation {best} "
         f"at epoch {r.best_epoch} -> {r.out} (state: {r.state_path})"

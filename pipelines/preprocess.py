@@ -66,6 +66,18 @@ def _load_pose_file(path: Path, n: int) -> np.ndarray:
     return p[:n]
 
 
+def describe_poses(source: ScanSource, poses_source: str) -> str:
+    """What the store reports as its poses' origin: a log's pose topic by its kind ('tf (/tf)'), else as given."""
+    topic = getattr(source, "poses_topic", None)
+    if poses_source != "dataset" or topic is None:
+        return poses_source
+    from sgmos_tools.io.ros_msgs import ODOMETRY, POSE_STAMPED, TF_MESSAGE, normalize_type
+
+    typename = normalize_type(getattr(source, "table", {}).get(topic, ("?",))[0])
+    kind = {TF_MESSAGE: "tf", ODOMETRY: "odometry", POSE_STAMPED: "pose"}.get(typename, "topic")
+    return f"{kind} ({topic})"
+
+
 def preprocess_source(
     source: ScanSource,
     out: str | Path,
@@ -180,7 +192,7 @@ def preprocess_source(
         records,
         poses=final_poses,
         times=np.asarray(times),
-        poses_source=poses_source,
+        poses_source=describe_poses(source, poses_source),
         has_labels=source.has_labels,
         has_point_times=has_point_times,
         stats=stats.result(),
@@ -192,7 +204,7 @@ def preprocess_source(
         sum(r.points for r in records),
         skipped,
         time.perf_counter() - t0,
-        poses_source,
+        describe_poses(source, poses_source),
         drift_report,
         warnings,
     )

@@ -104,9 +104,18 @@ def _sensor_for(stores: list[SequenceStore], sensor: str | None, data_stats: boo
     return base
 
 
-def make_validator(val: SequenceStore | None, stage: str, device: Any, batch: int) -> Any:
+VAL_METRIC = {"mos": "moving IoU (points, after kNN)", "semantic": "pixel mIoU"}
+
+
+def make_validator(
+    val: SequenceStore | None, stage: str, device: Any, batch: int, progress: Progress | None = None
+) -> Any:
     """Validation figure per epoch: point-level moving IoU after the kNN vote (what `segment` + `evaluate` give)
-    for mos; pixel-level mean IoU over the 19 classes present for semantic; None without a validation store."""
+    for mos; pixel-level mean IoU over the 19 classes present for semantic; None without a validation store.
+
+    The callable carries ``metric`` (the figure's name, printed as a percentage) and shows its scans as progress.
+    """
+    progress = progress or NullProgress()
     if val is None:
         return lambda model: None
     if not val.has_labels:
@@ -117,16 +126,19 @@ def make_validator(val: SequenceStore | None, stage: str, device: Any, batch: in
         from sgmos_tools.training.inference import predict_store
 
         def validate_mos(model: Any) -> float | None:
-            conf = ConfusionMOS()
-            for p in predict_store(model, val, device=device, batch=batch):
-                gt = val.labels(p.t)
-                assert gt is not None
-                from sgmos_tools.labels import to_mos
+            from sgmos_tools.labels import to_mos
 
-                conf.add_mos(p.mos, to_mos(gt))
+            conf = ConfusionMOS()
+            with progress.task("validation", total=len(val), unit="scans") as bar:
+                for p in predict_store(model, val, device=device, batch=batch):
+                    gt = val.labels(p.t)
+                    assert gt is not None
+                    conf.add_mos(p.mos, to_mos(gt))
+                    bar.advance()
             iou = conf.iou_moving
             return 0.0 if np.isnan(iou) else float(iou)
 
+        validate_mos.metric = VAL_METRIC["mos"]  # type: ignore[attr-defined]
         return validate_mos
 
     import torch
@@ -142,20 +154,23 @@ def make_validator(val: SequenceStore | None, stage: str, device: Any, batch: in
         model.eval()
         inter = np.zeros(NUM_SEMANTIC)
         union = np.zeros(NUM_SEMANTIC)
-        for i in range(len(ds)):
-            s = ds[i]
-            x = model.normalise(s["ranges"][:1].to(device))
-            pred = model.semantic(x).argmax(1)[0].cpu().numpy()
-            gt = s["target"].numpy()
-            keep = gt > 0
-            for c in range(1, NUM_SEMANTIC):
-                p, g = (pred == c) & keep, gt == c
-                inter[c] += np.count_nonzero(p & g)
-                union[c] += np.count_nonzero(p | g)
+        with progress.task("validation", total=len(ds), unit="scans") as bar:
+            for i in range(len(ds)):
+                s = ds[i]
+                x = model.normalise(s["ranges"][:1].to(device))
+                pred = model.semantic(x).argmax(1)[0].cpu().numpy()
+                gt = s["target"].numpy()
+                keep = gt > 0
+                for c in range(1, NUM_SEMANTIC):
+                    p, g = (pred == c) & keep, gt == c
+                    inter[c] += np.count_nonzero(p & g)
+                    union[c] += np.count_nonzero(p | g)
+                bar.advance()
         model.train(was)
         present = union[1:] > 0
         return float((inter[1:][present] / union[1:][present]).mean()) if present.any() else 0.0
 
+    validate_semantic.metric = VAL_METRIC["semantic"]  # type: ignore[attr-defined]
     return validate_semantic
 
 
@@ -269,7 +284,7 @@ def train(
             weights=weights,
             device=dev,
             state_path=state_path_for(out),
-            validate=make_validator(val_store, cfg.stage, dev, batch),
+            validate=make_validator(val_store, cfg.stage, dev, batch, progress),
             on_best=on_best,
             resume=state,
             dist=dist,

@@ -33,13 +33,28 @@ def _log(path: Path, n: int = 4, *, duplicate: bool = False) -> tuple[list[Scan]
     return scans, poses
 
 
+@pytest.mark.parametrize("profile,name", [("ros1", "drive.bag"), ("ros2", "drive_bag")])
+def test_preprocess_bag_with_tf_written_by_bag_scan_writer(tmp_path: Path, profile: str, name: str) -> None:
+    """BagScanWriter writes /tf to both bag kinds (ROS 1 lacked tf2_msgs); the store says its poses came from tf."""
+    from sgmos_tools.io.ros_msgs import TF_MESSAGE, tf_message
+
+    scans, poses = synthetic_scans(4), moving_poses(4)
+    with BagScanWriter(tmp_path / name, profile=profile) as w:
+        for s, P in zip(scans, poses, strict=True):
+            w.write_message("/tf", TF_MESSAGE, tf_message(P, s.stamp, "map", "lidar", profile), s.stamp)
+            w.write(s)
+    [res] = preprocess_input(tmp_path / name, tmp_path / "S", sensor="vlp16", poses_topic="/tf")
+    assert res.poses_source == "tf (/tf)" and res.store.manifest["poses_source"] == "tf (/tf)"
+    np.testing.assert_allclose(res.store.poses, invert(poses[0]) @ poses, atol=1e-6)
+
+
 @pytest.mark.parametrize("name", ["drive.mcap", "drive_bag"])
 def test_preprocess_log_into_a_store(tmp_path: Path, name: str) -> None:
     scans, poses = _log(tmp_path / name, duplicate=True)
     [res] = preprocess_input(tmp_path / name, tmp_path / "S", sensor="vlp16", poses_topic="/pose")
     store = res.store
     assert len(store) == 4 and store.has_labels and store.has_point_times
-    assert res.poses_source == "dataset"
+    assert res.poses_source == "pose (/pose)" and store.manifest["poses_source"] == "pose (/pose)"
     for i, s in enumerate(scans):
         np.testing.assert_array_equal(store.points(i), s.points)
         np.testing.assert_array_equal(store.labels(i), s.labels)

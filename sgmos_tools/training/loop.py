@@ -247,7 +247,7 @@ def run_training(
             )
             progress.log(
                 f"epoch {rec.epoch}: loss {rec.loss:.4f}, lr {rec.lr:.5f}"
-                + ("" if rec.val is None else f", validation {100 * rec.val:.2f}")
+                + ("" if rec.val is None else f", validation {getattr(validate, 'metric', '')} {100 * rec.val:.2f} %")
                 + (" (best)" if rec.best and rec.val is not None else "")
             )
         else:
