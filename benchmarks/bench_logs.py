@@ -108,9 +108,11 @@ def main() -> None:
     ap.add_argument("--formats", default="mcap", help="mcap, ros1-bag, ros2-bag (comma-separated)")
     ap.add_argument("--compression", default="none", help="MCAP chunk compression: none, zstd or lz4")
     ap.add_argument("--preprocess-scans", type=int, default=60, help="scans for the end-to-end preprocess rate")
-    ap.add_argument("--tmp", default=tempfile.gettempdir())
+    ap.add_argument("--tmp", default=tempfile.gettempdir(), help="existing folder for the logs (deleted after)")
     ap.add_argument("--child", nargs="+", help=argparse.SUPPRESS)
     a = ap.parse_args()
+    if not Path(a.tmp).is_dir():
+        ap.error(f"--tmp {a.tmp}: no such folder (create it first, or leave --tmp out for {tempfile.gettempdir()})")
     if a.child:
         read_child(*a.child[1:]) if a.child[0] == "read" else preprocess_child(*a.child[1:])
         return

@@ -101,8 +101,12 @@ def make_loop_store(base: Path, root: Path, frames: int, period: int) -> None:
     )
 
 
-def scores_table(root: Path, frames: int, sensor: str, seed: int) -> None:
-    """The README's SA / DA / AA table: ground truth and geometric predictions on a short simulated sequence."""
+def scores_table(root: Path, frames: int, sensor: str, seed: int, json_out: Path | None = None) -> list[dict]:
+    """The README's SA / DA / AA table: ground truth and geometric predictions on a short simulated sequence.
+
+    One JSON row per map; with ``json_out`` the rows go to that file, which ``benchmarks/readme_tables.py``
+    turns into the README's table.
+    """
     from sgmos_tools.pipelines.build_map import build_map
     from sgmos_tools.pipelines.evaluate_map import evaluate_map
     from sgmos_tools.pipelines.segment_geometric import segment_geometric
@@ -118,17 +122,19 @@ def scores_table(root: Path, frames: int, sensor: str, seed: int) -> None:
         ("predictions", 0.0, {"vote": 0.5}),
         ("predictions", 0.1, {"vote": 0.5}),
     ]
-    print("| labels | voxel | options | SA % | DA % (5 cm rule) | AA % | DA_nn % | ghost map points |")
-    print("|---|---|---|---:|---:|---:|---:|---:|")
+    rows = []
     for labels, voxel, kw in runs:
         out = root.parent / f"{root.name}-scores.pcd"
         build_map(store, out, labels=labels, voxel=voxel, **kw)
         e = evaluate_map(out, store)
-        opts = " ".join(f"--{k} {v}" for k, v in kw.items())
-        print(
-            f"| {labels} | {voxel or 'raw (0)'} | {opts} | {e['SA']:.2f} | {e['DA']:.2f} | {e['AA']:.2f} | "
-            f"{e['DA_nn']:.2f} | {e['ghost_map_points']:,} |"
-        )
+        row = {"labels": labels, "voxel": voxel, "options": kw}
+        row |= {k: e[k] for k in ("SA", "DA", "AA", "DA_nn", "ghost_map_points")}
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    if json_out is not None:
+        meta = {"benchmark": "map-scores", "frames": frames, "sensor": sensor, "seed": seed}
+        json_out.write_text(json.dumps({**meta, "rows": rows}, indent=1) + "\n")
+    return rows
 
 
 def peak_rss_mb() -> float:
@@ -170,12 +176,13 @@ def main() -> None:
     ap.add_argument("--sensor", default="hdl64-512")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--loop", type=int, default=250, help="also a store cycling the first N scans (0: no)")
-    ap.add_argument("--scores", type=int, metavar="FRAMES", help="print the README's SA/DA/AA table instead")
+    ap.add_argument("--scores", type=int, metavar="FRAMES", help="score maps (the README's SA/DA/AA table) instead")
+    ap.add_argument("--json-out", type=Path, help="with --scores: write the rows here (benchmarks/results/)")
     ap.add_argument("--one", type=int, help=argparse.SUPPRESS)  # internal: measure one count in this process
     a = ap.parse_args()
     out = a.store.parent / f"{a.store.name}-map.pcd"
     if a.scores:
-        scores_table(a.store, a.scores, a.sensor, a.seed)
+        scores_table(a.store, a.scores, a.sensor, a.seed, a.json_out)
         return
     if a.one:
         print(json.dumps(run_one(a.store, a.one, a.voxel, out)))

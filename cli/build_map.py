@@ -32,7 +32,8 @@ def build_map(
     max_range: Annotated[float | None, typer.Option(help="Ignore points farther than this (m).")] = None,
     frames: FramesOpt = None,
     dynamic_out: Annotated[
-        Path | None, typer.Option("--dynamic-out", help="Also write the removed points as their own .pcd/.ply.")
+        Path | None,
+        typer.Option("--dynamic-out", help="Also write the removed points as their own .pcd/.ply, coloured by class."),
     ] = None,
     dilate: Annotated[
         float, typer.Option(help="Also remove static-labelled points within this many metres of a moving point.")
@@ -55,6 +56,13 @@ def build_map(
     preview: Annotated[
         Path | None, typer.Option(help="Write a bird's-eye PNG: static points by height, removed points red.")
     ] = None,
+    attributes: Annotated[
+        bool,
+        typer.Option(
+            "--attributes",
+            help="Per map point: scans_seen (scans that saw its voxel) and moving_share (share that called it moving).",
+        ),
+    ] = False,
     json: JsonOpt = False,
     quiet: QuietOpt = False,
 ) -> None:
@@ -86,6 +94,7 @@ def build_map(
         vote=vote,
         vote_voxel=vote_voxel,
         preview=preview,
+        attributes=attributes,
         progress=RichProgress(console, disable=quiet or json),
     )
     if json:

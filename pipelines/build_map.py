@@ -110,6 +110,7 @@ def build_map(
     vote: float | None = None,
     vote_voxel: float | None = None,
     preview: str | Path | None = None,
+    attributes: bool = False,
     progress: Progress | None = None,
 ) -> BuildMapResult:
     """Build the static map of ``store`` into ``out`` (.pcd or .ply); see the module docstring.
@@ -118,6 +119,11 @@ def build_map(
     that puts points in a voxel casts one vote, moving when at least half of its points there are labelled moving,
     else static; the voxel is kept, with all its points, iff its static votes exceed F times all its votes, and
     removed, with all its points, otherwise (so F = 0.5: kept when seen static in most scans that saw it).
+
+    ``attributes`` adds per map point ``scans_seen`` (int32: the scans that put points into its voxel) and
+    ``moving_share`` (float32: the share of those scans whose points there were mostly labelled moving), from the
+    map's voxels or, at ``voxel`` 0, from a ``vote_voxel`` grid (0.1 m). The ``dynamic_out`` cloud is coloured by
+    class (RGB): the SemanticKITTI palette when the labels or ``semantics`` name classes, else red.
     """
     t0 = time.perf_counter()
     progress = progress or NullProgress()
@@ -132,9 +138,11 @@ def build_map(
         if s is not None:
             s.check(sel)
 
-    grid_voxel = voxel if voxel > 0 else (vote_voxel or DEFAULT_VOTE_VOXEL) if vote is not None else None
-    grid = VoxelGrid(grid_voxel, votes=vote is not None) if grid_voxel else None
-    raw_parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]] = []
+    with_votes = vote is not None or attributes
+    grid_voxel = voxel if voxel > 0 else (vote_voxel or DEFAULT_VOTE_VOXEL) if with_votes else None
+    grid = VoxelGrid(grid_voxel, votes=with_votes) if grid_voxel else None
+    raw_parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]] = []
+    slot_class = np.zeros(0, dtype=np.uint16)  # per voxel (voxel > 0, --dynamic-out): class of its removed points
     c = dict.fromkeys(("read", "used", "moving", "dilated", "spared", "no_sem"), 0)
     lo = min_range or 0.0
     hi = max_range if max_range is not None else np.inf
@@ -146,9 +154,13 @@ def build_map(
             xyz = pts[:, :3].astype(np.float64)
             r = np.linalg.norm(xyz, axis=1)
             valid = np.isfinite(pts).all(axis=1) & (r > lo) & (r <= hi) & (r > 0)
+            cls = None
             if source is not None:
                 raw = source.raw(i)
                 moving = moving_mask(raw) & valid
+                if dyn is not None:
+                    sem = sem_source.raw(i) if sem_source is not None else raw
+                    cls = (sem & 0xFFFF).astype(np.uint16)
                 if movable_only:
                     sem = sem_source.raw(i) if sem_source is not None else raw if has_semantics(raw) else None
                     if sem is None:
@@ -170,32 +182,52 @@ def build_map(
             c["used"] += int(valid.sum())
             c["moving"] += int(mv.sum())
             slots = grid.add(world, inten, mv) if grid is not None else None
+            cv = cls[valid] if cls is not None else None
+            if cv is not None and voxel > 0 and slots is not None:
+                if slot_class.shape[0] < len(grid):
+                    slot_class = np.concatenate([slot_class, np.zeros(len(grid) - slot_class.shape[0], np.uint16)])
+                slot_class[slots] = cv  # every point, then the moving ones: a voxel shows what moved there
+                slot_class[slots[mv]] = cv[mv]
             if voxel == 0:
-                raw_parts.append((world.astype(np.float32), inten.astype(np.float32), mv, slots))
+                raw_parts.append((world.astype(np.float32), inten.astype(np.float32), mv, slots, cv))
             bar.advance()
 
     keep_voxel = None
-    if vote is not None and grid is not None:
+    seen = share = None
+    if with_votes and grid is not None:
         n_static, n_moving = grid.votes()
-        keep_voxel = n_static > vote * (n_static + n_moving)
+        if vote is not None:
+            keep_voxel = n_static > vote * (n_static + n_moving)
+        if attributes:
+            seen = (n_static + n_moving).astype(np.int32)
+            share = (n_moving / np.maximum(seen, 1)).astype(np.float32)
+    map_slots = rem_class = None
     if voxel > 0:
         assert grid is not None
         kept = grid.cloud("static") if keep_voxel is None else grid.cloud("all", keep_voxel)
-        map_xyz, map_i = kept.xyz, kept.intensity
+        map_xyz, map_i, map_slots = kept.xyz, kept.intensity, kept.slots
         del kept
         rem_xyz, rem_i = np.zeros((0, 3)), np.zeros(0)
         n_removed = grid.occupied("moving") if keep_voxel is None else grid.occupied("all", ~keep_voxel)
         if dyn is not None or preview is not None:  # the removed cloud only when someone looks at it
             gone = grid.cloud("moving") if keep_voxel is None else grid.cloud("all", ~keep_voxel)
             rem_xyz, rem_i = gone.xyz, gone.intensity
+            if dyn is not None and gone.slots is not None:
+                rem_class = slot_class[gone.slots] if slot_class.shape[0] else np.full(len(gone.slots), 251)
     else:
-        map_xyz, map_i, rem_xyz, rem_i = _split_raw(raw_parts, keep_voxel)
+        map_xyz, map_i, rem_xyz, rem_i, map_slots, rem_class = _split_raw(raw_parts, keep_voxel)
         raw_parts.clear()
         n_removed = rem_xyz.shape[0]
 
-    write_cloud(out, map_xyz, map_i)
+    extra = None
+    if attributes and seen is not None and share is not None and map_slots is not None:
+        extra = {"scans_seen": seen[map_slots], "moving_share": share[map_slots]}
+    write_cloud(out, map_xyz, map_i, extra=extra)
     if dyn is not None:
-        write_cloud(dyn, rem_xyz, rem_i)
+        from sgmos_tools.viz.colors import class_rgb
+
+        rgb = class_rgb(rem_class if rem_class is not None else np.full(rem_xyz.shape[0], 251))
+        write_cloud(dyn, rem_xyz, rem_i, colors=rgb)
     prev = None
     if preview is not None:
         from sgmos_tools.mapping.preview import render_birdseye, save_png
@@ -244,22 +276,27 @@ def build_map(
         "map_points": result.map_points,
         "removed_points": result.removed_points,
         "dynamic_out": None if dyn is None else str(dyn),
+        "attributes": ["scans_seen", "moving_share"] if extra is not None else [],
     }
     atomic_write_text(result.meta, json.dumps(meta, indent=1) + "\n")
     return result
 
 
 def _split_raw(
-    parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]], keep_voxel: np.ndarray | None
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Raw mode: kept and removed points, by their own labels or by their voxel's vote."""
+    parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]],
+    keep_voxel: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """Raw mode: kept and removed points, by their own labels or by their voxel's vote; also the kept points'
+    voxel slots (when a grid ran) and the removed points' classes (when kept for --dynamic-out)."""
     if not parts:
         z = np.zeros((0, 3), dtype=np.float32)
-        return z, np.zeros(0, np.float32), z, np.zeros(0, np.float32)
+        return z, np.zeros(0, np.float32), z, np.zeros(0, np.float32), None, None
     xyz = np.concatenate([p[0] for p in parts])
     inten = np.concatenate([p[1] for p in parts])
+    slots = np.concatenate([p[3] for p in parts]) if parts[0][3] is not None else None  # type: ignore[misc]
     if keep_voxel is None:
         gone = np.concatenate([p[2] for p in parts])
     else:
-        gone = ~keep_voxel[np.concatenate([p[3] for p in parts])]  # type: ignore[misc]
-    return xyz[~gone], inten[~gone], xyz[gone], inten[gone]
+        gone = ~keep_voxel[slots]  # type: ignore[index]
+    cls = np.concatenate([p[4] for p in parts])[gone] if parts[0][4] is not None else None  # type: ignore[misc]
+    return xyz[~gone], inten[~gone], xyz[gone], inten[gone], None if slots is None else slots[~gone], cls

@@ -25,8 +25,19 @@ def check_cloud_path(path: str | Path) -> Path:
     return path
 
 
-def write_cloud(path: str | Path, xyz: np.ndarray, intensity: np.ndarray) -> None:
-    """Write (N, 3) positions and (N,) intensities as float32 binary PCD/PLY, atomically."""
+def write_cloud(
+    path: str | Path,
+    xyz: np.ndarray,
+    intensity: np.ndarray,
+    *,
+    extra: dict[str, np.ndarray] | None = None,
+    colors: np.ndarray | None = None,
+) -> None:
+    """Write (N, 3) positions and (N,) intensities as float32 binary PCD/PLY, atomically.
+
+    ``extra``: more per-point fields (PLY properties / PCD fields, e.g. int32 ``scans_seen``, float32
+    ``moving_share``); ``colors``: (N, 3) uint8 RGB (PLY red/green/blue, PCD rgb), which viewers show as is.
+    """
     import open3d as o3d
 
     path = check_cloud_path(path)
@@ -37,6 +48,13 @@ def write_cloud(path: str | Path, xyz: np.ndarray, intensity: np.ndarray) -> Non
     pc = o3d.t.geometry.PointCloud()
     pc.point.positions = o3d.core.Tensor(xyz)
     pc.point.intensity = o3d.core.Tensor(inten)
+    for name, values in (extra or {}).items():
+        col = np.ascontiguousarray(values).reshape(-1, 1)
+        if col.shape[0] != xyz.shape[0]:
+            raise ValueError(f"{name}: {col.shape[0]} values for {xyz.shape[0]} points")
+        pc.point[name] = o3d.core.Tensor(col)
+    if colors is not None:
+        pc.point.colors = o3d.core.Tensor(np.ascontiguousarray(colors, dtype=np.uint8).reshape(-1, 3))
     with atomic_path(path, suffix=path.suffix) as tmp:
         if xyz.shape[0] == 0:
             _write_empty(tmp)
@@ -57,6 +75,22 @@ def _write_empty(path: Path) -> None:
             "property float z\nproperty float intensity\nend_header\n"
         )
     path.write_text(header)
+
+
+def read_fields(path: str | Path) -> dict[str, np.ndarray]:
+    """Every per-point field of a PCD/PLY map as (N,) or (N, 3) arrays ('positions', 'intensity', 'colors', ...)."""
+    import open3d as o3d
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(path, "map file not found")
+    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+        pc = o3d.t.io.read_point_cloud(str(path))
+    out = {}
+    for name in pc.point:
+        a = pc.point[name].numpy()
+        out[name] = a.reshape(-1) if a.ndim == 2 and a.shape[1] == 1 else a
+    return out
 
 
 def read_cloud(path: str | Path) -> tuple[np.ndarray, np.ndarray | None]:

@@ -86,12 +86,14 @@ def _accumulate(
 
 @dataclass(frozen=True)
 class VoxelCloud:
-    """Voxel means in key order: xyz (N, 3) float64, intensity (N,) float64, count (N,) int64, keys (N,) int64."""
+    """Voxel means in key order: xyz (N, 3) float64, intensity (N,) float64, count (N,) int64, keys (N,) int64,
+    slots (N,) int64 (each voxel's slot, to look up per-slot data such as votes)."""
 
     xyz: np.ndarray
     intensity: np.ndarray
     count: np.ndarray
     keys: np.ndarray
+    slots: np.ndarray | None = None
 
 
 def _table_size(slots: int) -> int:
@@ -210,4 +212,4 @@ class VoxelGrid:
         idx = idx[np.argsort(self._keys[idx], kind="stable")]
         c = count[idx].astype(np.int64)
         mean = sums[idx] / c[:, None]
-        return VoxelCloud(mean[:, :3], mean[:, 3], c, self._keys[idx].copy())
+        return VoxelCloud(mean[:, :3], mean[:, 3], c, self._keys[idx].copy(), idx)

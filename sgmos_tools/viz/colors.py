@@ -32,6 +32,15 @@ def semantic_rgb(raw: np.ndarray) -> np.ndarray:
     return SEMANTIC_LUT[np.where(sem < 260, sem, 0)]
 
 
+def class_rgb(raw: np.ndarray) -> np.ndarray:
+    """Colours of labels that may be plain predictions: 9 static grey, 251 moving red, classes by the palette."""
+    sem = np.asarray(raw, dtype=np.uint32) & 0xFFFF
+    rgb = SEMANTIC_LUT[np.where(sem < 260, sem, 0)]
+    rgb[sem == 9] = STATIC_RGB
+    rgb[sem == 251] = MOVING_RGB
+    return rgb
+
+
 def turbo(x: np.ndarray) -> np.ndarray:
     """A perceptual rainbow for values in [0, 1] (polynomial fit of Google's Turbo), as uint8 RGB."""
     x = np.clip(np.asarray(x, dtype=np.float64), 0.0, 1.0)

@@ -1,0 +1,121 @@
+"""The README's figure tables, generated from the benchmarks' JSON output so that they cannot go stale.
+
+Each generated block sits between ``<!-- BEGIN table:NAME -->`` and ``<!-- END table:NAME -->`` in README.md and is
+rendered from ``benchmarks/results/NAME.json`` (written by the benchmark named in the block's footer). This script
+is the one place that formats those tables: rerun the benchmark, then
+
+    python benchmarks/readme_tables.py            # rewrite the blocks in README.md
+    python benchmarks/readme_tables.py --check    # exit 1 when README.md differs from the JSON (tests use this)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "benchmarks" / "results"
+BLOCK = re.compile(r"(<!-- BEGIN table:(?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- END table:(?P=name) -->)", re.S)
+
+
+def _map_scores(d: dict[str, Any]) -> str:
+    lines = [
+        "| labels | voxel | options | SA % | DA % (5 cm rule) | AA % | DA_nn % | ghost map points |",
+        "|---|---|---|---:|---:|---:|---:|---:|",
+    ]
+    names = {"ground-truth": "ground truth", "predictions": "geometric predictions"}
+    for r in d["rows"]:
+        opts = " ".join(f"`--{k} {v}`" for k, v in r["options"].items())
+        voxel = "raw (0)" if not r["voxel"] else f"{r['voxel']:g}"
+        lines.append(
+            f"| {names.get(r['labels'], r['labels'])} | {voxel} | {opts} | {r['SA']:.2f} | {r['DA']:.2f} | "
+            f"{r['AA']:.2f} | {r['DA_nn']:.2f} | {r['ghost_map_points']:,} |"
+        )
+    cmd = f"python benchmarks/bench_map.py --store /tmp/map-scores-store --scores {d['frames']} --json-out ..."
+    return "\n".join(lines) + f"\n\n{d['frames']} scans, seed {d['seed']}, {d['sensor']}; `{cmd}`.\n"
+
+
+def _threads(d: dict[str, Any]) -> str:
+    by: dict[int, list[dict[str, Any]]] = {}
+    for r in d["rows"]:
+        by.setdefault(r["threads"], []).append(r)
+    lines = [
+        "| `--threads` | command seconds (each run) | scans/s reported | 1-min load before each run |",
+        "|---|---|---|---|",
+    ]
+    for n, rows in by.items():
+        name = f"{n}" if n else "0 (torch's default: one per core)"
+        secs = " / ".join(f"{r['command_s']:.1f}" for r in rows)
+        rates = " / ".join("-" if r["scans_per_s"] is None else f"{r['scans_per_s']:.1f}" for r in rows)
+        loads = " / ".join(f"{r['load_1min']:.1f}" for r in rows)
+        lines.append(f"| {name} | {secs} | {rates} | {loads} |")
+    scans, cores = d["rows"][0]["scans"], d["rows"][0]["cores"]
+    return (
+        "\n".join(lines)
+        + f"\n\n`segment --model demo` on {scans} simulated scans (seed 21, 64 x 512), {cores} cores shared with other "
+        "jobs; `python benchmarks/bench_threads.py --json-out benchmarks/results/threads.json`.\n"
+    )
+
+
+def _model_facts(d: dict[str, Any]) -> str:
+    p, m = d["published_width32"], d["demo"]
+    lines = [
+        "| network | parameters | semantic module | MOS module | trainable with the semantic module frozen | file |",
+        "|---|---:|---:|---:|---:|---|",
+        f"| published, width 32 | {p['total']:,} | {p['semantic']:,} | {p['mos']:,} | "
+        f"{p['trainable_semantic_frozen']:,} | |",
+        f"| demo checkpoint, width {m['width']} | {m['total']:,} | {m['semantic']:,} | {m['mos']:,} | "
+        f"{m['trainable_semantic_frozen']:,} | {m['MB']:.2f} MB ({m['MiB']:.2f} MiB) |",
+    ]
+    return "\n".join(lines) + "\n\n`python benchmarks/model_facts.py --json-out benchmarks/results/model-facts.json`.\n"
+
+
+RENDERERS: dict[str, Callable[[dict[str, Any]], str]] = {
+    "map-scores": _map_scores,
+    "threads": _threads,
+    "model-facts": _model_facts,
+}
+
+
+def render(text: str, results: Path = RESULTS) -> str:
+    """``text`` with every generated block rewritten from its JSON; unknown names and missing JSON are errors."""
+
+    def one(m: re.Match[str]) -> str:
+        name = m["name"]
+        if name not in RENDERERS:
+            raise SystemExit(f"README block table:{name}: no renderer in benchmarks/readme_tables.py")
+        path = results / f"{name}.json"
+        if not path.is_file():
+            raise SystemExit(f"README block table:{name}: {path} not found; run its benchmark with --json-out")
+        body = RENDERERS[name](json.loads(path.read_text()))
+        return f"{m.group(1)}{body}{m.group(4)}"
+
+    return BLOCK.sub(one, text)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--readme", type=Path, default=ROOT / "README.md")
+    ap.add_argument("--check", action="store_true", help="only check; exit 1 when the README is stale")
+    a = ap.parse_args()
+    old = a.readme.read_text()
+    new = render(old)
+    if a.check:
+        if new != old:
+            print(f"{a.readme}: generated tables are stale; run python benchmarks/readme_tables.py", file=sys.stderr)
+            sys.exit(1)
+        return
+    if new != old:
+        tmp = a.readme.with_name(f".{a.readme.name}.tmp")
+        tmp.write_text(new)
+        tmp.replace(a.readme)
+    print(f"{a.readme}: {len(BLOCK.findall(new))} generated blocks", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()
