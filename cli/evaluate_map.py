@@ -13,7 +13,17 @@ from .common import JsonOpt, QuietOpt, guarded, stderr_console, stdout_console
 @guarded
 def evaluate_map(
     map_path: Annotated[Path, typer.Argument(metavar="MAP", help="A .pcd or .ply map (e.g. from build-map).")],
-    gt: Annotated[Path, typer.Option("--gt", help="The store with ground-truth labels the map was built from.")],
+    gt: Annotated[
+        Path | None, typer.Option("--gt", help="The store with ground-truth labels the map was built from.")
+    ] = None,
+    gt_cloud: Annotated[
+        Path | None,
+        typer.Option("--gt-cloud", help="A DynamicMap_Benchmark gt_cloud.pcd: score by the benchmark's own rule."),
+    ] = None,
+    export_gt: Annotated[
+        Path | None,
+        typer.Option("--export-gt", help="With --gt-cloud: write the labelled GT (the benchmark's *_exportGT.pcd)."),
+    ] = None,
     frames: Annotated[
         str | None, typer.Option(help="Ground-truth scans A:B (default: those the map was built from).")
     ] = None,
@@ -33,6 +43,7 @@ def evaluate_map(
 
       sgmos-tools evaluate-map map.pcd --gt stores/08
       sgmos-tools evaluate-map map-raw.ply --gt stores/08 --json
+      sgmos-tools evaluate-map scene/sgmos_output.pcd --gt-cloud scene/gt_cloud.pcd     # DynamicMap_Benchmark
     """
     from sgmos_tools.pipelines.evaluate_map import evaluate_map as run
     from sgmos_tools.pipelines.progress import RichProgress
@@ -41,6 +52,30 @@ def evaluate_map(
 
     if radius <= 0:
         raise ConfigError(f"--radius must be positive, got {radius}")
+    if (gt is None) == (gt_cloud is None):
+        raise ConfigError("give exactly one of --gt STORE and --gt-cloud gt_cloud.pcd")
+    if gt_cloud is not None:
+        from sgmos_tools.pipelines.evaluate_map import evaluate_gt_cloud
+
+        res = evaluate_gt_cloud(map_path, gt_cloud, radius=radius, export_gt=export_gt)
+        if json:
+            import json as _json
+
+            typer.echo(_json.dumps(res, indent=1))
+            return
+
+        def fmt(v: float | None) -> str:
+            return "n/a" if v is None else f"{v:.2f} %"
+
+        stdout_console().print(
+            f"evaluate-map {map_path} against {gt_cloud} ({res['rule']}):\n"
+            f"  SA {fmt(res['SA'])} ({res['static_kept']:,} / {res['static_points']:,} static kept)\n"
+            f"  DA {fmt(res['DA'])} ({res['dynamic_removed']:,} / {res['dynamic_points']:,} dynamic removed)\n"
+            f"  AA {fmt(res['AA'])}  HA {fmt(res['HA'])}  map {res['map_points']:,} points",
+            highlight=False,
+        )
+        return
+    assert gt is not None
     res = run(
         map_path,
         gt,

@@ -8,6 +8,7 @@ written by build-map), so points the build never looked at do not count as lost.
 from __future__ import annotations
 
 import json
+import math
 import time
 from pathlib import Path
 from typing import Any
@@ -108,3 +109,62 @@ def _gt_scan(store: SequenceStore, i: int, lo: float, hi: float) -> tuple[np.nda
     r = np.linalg.norm(xyz, axis=1)
     valid = np.isfinite(pts).all(axis=1) & (r > lo) & (r <= hi) & (r > 0)
     return transform_points(store.pose(i), xyz[valid]), is_moving_raw(labels[valid])
+
+
+def evaluate_gt_cloud(
+    map_path: str | Path,
+    gt_cloud: str | Path,
+    *,
+    radius: float = BENCHMARK_RADIUS,
+    export_gt: str | Path | None = None,
+) -> dict[str, Any]:
+    """Score a map against a DynamicMap_Benchmark ``gt_cloud.pcd`` exactly as the benchmark's scripts do.
+
+    export_eval_pcd.cpp labels each ground-truth point 1 (removed) when the map's nearest point is farther than
+    ``radius`` (0.05 m) and 0 (kept) otherwise; evaluate_all.py then counts SA = kept static / static and DA =
+    removed dynamic / dynamic (ground truth: intensity 1 dynamic, anything else nonzero counts as dynamic in its
+    totals too), AA = sqrt(SA DA), HA = 2 SA DA / (SA + DA), in percent. ``export_gt`` writes that labelled
+    ground truth (the benchmark's ``eval/<method>_output_exportGT.pcd``). An empty map removes every point.
+    """
+    from sgmos_tools.io.pcd import read_pcd, write_pcd
+    from sgmos_tools.mapping.neighbours import RadiusIndex
+
+    t0 = time.perf_counter()
+    map_xyz, _ = read_cloud(map_path)
+    gt = read_pcd(gt_cloud)
+    if "intensity" not in gt.fields:
+        raise InputError(gt_cloud, "has no intensity field (the benchmark's label: 1 dynamic, 0 static)")
+    label = gt.fields["intensity"]
+    kept = RadiusIndex(map_xyz, radius).within(gt.xyz)
+    et = np.where(kept, 0.0, 1.0).astype(np.float32)
+    n_dynamic = int(np.count_nonzero(label))  # cnt_staticAdynamic
+    n_static = int(label.shape[0] - n_dynamic)
+    correct_static = int(np.count_nonzero((et == 0) & (label == 0)))
+    correct_dynamic = int(np.count_nonzero((et == 1) & (label == 1)))
+    sa = 100.0 * correct_static / n_static if n_static else None
+    da = 100.0 * correct_dynamic / n_dynamic if n_dynamic else None
+    aa = math.sqrt(sa * da) if sa is not None and da is not None else None
+    ha = 2 * sa * da / (sa + da) if sa is not None and da is not None and sa + da > 0 else None
+    if export_gt is not None:
+        g = gt.fields
+        write_pcd(export_gt, {"x": g["x"].astype(np.float32), "y": g["y"].astype(np.float32),
+                              "z": g["z"].astype(np.float32), "intensity": et})  # fmt: skip
+    return {
+        "map": str(map_path),
+        "gt_cloud": str(gt_cloud),
+        "rule": f"benchmark: GT point kept iff the map's nearest point is within {radius} m",
+        "SA": sa,
+        "DA": da,
+        "AA": aa,
+        "HA": ha,
+        "static_points": n_static,
+        "dynamic_points": n_dynamic,
+        "static_kept": correct_static,
+        "dynamic_removed": correct_dynamic,
+        "exported_static": int(np.count_nonzero(et == 0)),
+        "exported_dynamic": int(np.count_nonzero(et)),
+        "map_points": int(map_xyz.shape[0]),
+        "radius_m": radius,
+        "export_gt": None if export_gt is None else str(export_gt),
+        "seconds": round(time.perf_counter() - t0, 2),
+    }

@@ -9,7 +9,8 @@ from .source import ScanSource
 
 
 def guess_kind(path: Path) -> str:
-    """'kitti', 'mcap', 'ros2-bag' (folder with metadata.yaml or a .db3), 'ros1-bag', or 'store'."""
+    """'kitti', 'mcap', 'ros2-bag' (folder with metadata.yaml or a .db3), 'ros1-bag', 'store', or 'dynamic-map'
+    (a DynamicMap_Benchmark scene: a folder with pcd/*.pcd)."""
     if not path.exists():
         raise InputError(path, "input not found")
     suffix = path.suffix.lower()
@@ -29,6 +30,10 @@ def guess_kind(path: Path) -> str:
         return "kitti"
     if any(path.glob("*.mcap")):
         return "mcap"
+    from .dynamic_map_source import is_scene
+
+    if is_scene(path):
+        return "dynamic-map"
     raise InputError(path, "cannot tell the input's kind (no velodyne/, sequences/, metadata.yaml or .mcap inside)")
 
 
@@ -50,6 +55,10 @@ def open_sources(
         return [KittiSequence(p, frames=frames) for p in resolve_kitti(path, sequences)]
     if kind == "store":
         raise InputError(path, "is already a sequence store; give the raw data to preprocess")
+    if kind == "dynamic-map":  # a DynamicMap_Benchmark scene: pcd/*.pcd with VIEWPOINT poses
+        from .dynamic_map_source import DynamicMapScene
+
+        return [DynamicMapScene(path, frames=frames)]
     if sequences:
         raise InputError(path, "--sequence applies to KITTI dataset roots only")
     if kind == "kitti" and poses_topic:
