@@ -20,6 +20,10 @@ def describe(path: str | Path) -> dict[str, Any]:
         from sgmos_tools.io.kitti_source import KittiSequence, available_sequences
 
         return {"kind": "kitti", "sequences": [KittiSequence(p).describe() for p in available_sequences(path)]}
+    if kind == "dynamic-map":
+        from sgmos_tools.io.dynamic_map_source import DynamicMapScene
+
+        return DynamicMapScene(path).describe()
     from sgmos_tools.io.logs import log_info
 
     return log_info(path)

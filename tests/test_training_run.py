@@ -118,7 +118,48 @@ def test_cli_train_one_epoch(stores, tmp_path: Path) -> None:
     args += ["--width", "4", "--batch", "4", "--workers", "1", "--device", "cpu", "--quiet"]
     res = CliRunner().invoke(app, args)
     assert res.exit_code == 0, res.output
-    assert out.is_file() and "best validation" in res.stderr
+    assert out.is_file() and "best validation moving IoU (points, after kNN)" in " ".join(res.stderr.split())
+    res = CliRunner().invoke(app, [*args, "--threads", "-1"])
+    assert res.exit_code == 2 and "--threads must be 0" in res.stderr
+
+
+def test_validation_names_its_metric_and_shows_progress(stores) -> None:
+    import contextlib
+
+    from sgmos_tools.pipelines.train import VAL_METRIC, make_validator
+
+    from sgmos_tools.models.sgmos import SGMOS
+    from sgmos_tools.store import open_store
+
+    class Recorder:
+        def __init__(self) -> None:
+            self.tasks: list[list] = []
+
+        @contextlib.contextmanager
+        def task(self, description: str, total: int | None = None, unit: str = "scans"):
+            rec = [description, total, 0]
+            self.tasks.append(rec)
+
+            class Bar:
+                def advance(self, n: int = 1) -> None:
+                    rec[2] += n
+
+                def set_total(self, total: int | None) -> None:
+                    rec[1] = total
+
+            yield Bar()
+
+        def log(self, message: str) -> None:
+            pass
+
+    val = open_store(stores[1])
+    model = SGMOS(val.sensor, n_scans=2, width=4)
+    for stage in ("mos", "semantic"):
+        progress = Recorder()
+        validate = make_validator(val, stage, torch.device("cpu"), 2, progress)
+        figure = validate(model)
+        assert validate.metric == VAL_METRIC[stage] and 0.0 <= figure <= 1.0
+        assert progress.tasks == [["validation", len(val), len(val)]]  # one bar, every scan advanced
 
 
 def test_distributed_data_parallel_on_cpu(stores, tmp_path: Path) -> None:
