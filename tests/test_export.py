@@ -233,3 +233,24 @@ def test_cli_export_and_one_line_errors(run_dir: Path, tmp_path: Path) -> None:
     res = runner.invoke(app, ["export", str(empty.root), "--out", str(tmp_path / "b.mcap")])
     assert res.exit_code == 2 and "neither predictions nor ground truth" in res.output
     assert not (tmp_path / "b.mcap").exists()
+
+
+def test_predictions_with_classes_export_pred_class(tmp_path: Path) -> None:
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    store = make_store(tmp_path / "store", n_scans=2)
+    folder = tmp_path / "semantic-preds"
+    folder.mkdir()
+    for i, name in enumerate(store.names):
+        store.labels(i).astype("<u4").tofile(folder / f"{name}.label")  # classes 40 / 50 / 10 / 252 as predictions
+    r = export_store(store, tmp_path / "c.mcap", labels=folder, no_map=True)
+    assert r.fields == ["x", "y", "z", "intensity", "moving", "label", "pred_class"] and not r.warnings
+    with (tmp_path / "c.mcap").open("rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        clouds = [m for _, ch, _, m in reader.iter_decoded_messages() if ch.topic == "/points"]
+    cols = unpack(clouds[0])
+    sem = store.labels(0) & 0xFFFF
+    np.testing.assert_array_equal(cols["pred_class"], sem.astype(np.uint16))
+    np.testing.assert_array_equal(cols["moving"], (sem == 252).astype(np.uint8))
+    assert set(np.unique(cols["pred_class"])) == {40, 50, 10, 252}
