@@ -254,3 +254,23 @@ def test_predictions_with_classes_export_pred_class(tmp_path: Path) -> None:
     np.testing.assert_array_equal(cols["pred_class"], sem.astype(np.uint16))
     np.testing.assert_array_equal(cols["moving"], (sem == 252).astype(np.uint8))
     assert set(np.unique(cols["pred_class"])) == {40, 50, 10, 252}
+
+
+def test_simulated_store_exports_and_every_message_decodes(tmp_path: Path) -> None:
+    """A simulator store (ray-cast scans, exact labels): every message of the MCAP decodes with mcap's reader."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    from sgmos_tools.training.simdata import simulated_store
+
+    store = simulated_store(tmp_path / "sim", seed=0, frames=3)
+    r = export_store(store, tmp_path / "sim.mcap")
+    assert r.labels == "ground-truth" and r.moving_points > 0
+    with (tmp_path / "sim.mcap").open("rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        decoded = [(ch.topic, m) for _, ch, _, m in reader.iter_decoded_messages()]
+    assert [t for t, _ in decoded].count("/points") == 3 and len(decoded) == 1 + 3 * 3  # /path + 3 x (tf, 2 clouds)
+    for i, (_, msg) in enumerate(m for m in decoded if m[0] == "/points"):
+        cols = unpack(msg)
+        np.testing.assert_array_equal(cols["label"], store.labels(i))
+        np.testing.assert_array_equal(np.column_stack([cols[c] for c in "xyz"]), store.points(i)[:, :3])
