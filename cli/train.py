@@ -51,7 +51,24 @@ def train(
         Path | None, typer.Option(help="Start from this checkpoint (e.g. one with a trained semantic module).")
     ] = None,
     width: Annotated[int, typer.Option(help="SalsaNext width of a new network (published: 32).")] = 32,
-    scans: Annotated[int, typer.Option("--scans", help="Scans per sample of a new network (paper: 2).")] = 2,
+    variant: Annotated[
+        str | None,
+        typer.Option(
+            "--variant",
+            help="Network variant: a paper row or lmnet (`sgmos-tools variants` lists them; default sgmos), or "
+            "MOS inputs joined by '+' (r0, residual, f0, fk, fk-raw, f0-f1).",
+        ),
+    ] = None,
+    scans: Annotated[
+        int | None, typer.Option("--scans", help="Scans whose features the MOS module sees (paper: 2).")
+    ] = None,
+    residuals: Annotated[
+        int | None, typer.Option("--residuals", help="LMNet residual images (lmnet and residual variants).")
+    ] = None,
+    semantic_net: Annotated[
+        str | None, typer.Option("--semantic-net", help="Semantic module: salsanext, rangenet or none.")
+    ] = None,
+    mos_net: Annotated[str | None, typer.Option("--mos-net", help="MOS module: salsanext or rangenet.")] = None,
     lr: Annotated[float, typer.Option(help="Peak learning rate (SGD, momentum 0.9).")] = 0.01,
     seed: Annotated[int, typer.Option(help="Seed of weights, shuffling and augmentation.")] = 0,
     no_augment: Annotated[bool, typer.Option("--no-augment", help="Train without augmentation.")] = False,
@@ -67,6 +84,8 @@ def train(
       sgmos-tools train stores/00 stores/01 --val stores/08 --epochs 150 --out ckpt.pt --device cuda
       torchrun --nproc_per_node 2 -m sgmos_tools.cli.main train stores/00 --val stores/08 --epochs 150 --out ckpt.pt
       sgmos-tools train stores/mine --labels geometric --epochs 20 --out mine.pt       # self-training
+      sgmos-tools train stores/00 --val stores/08 --variant lmnet --residuals 8 --out lmnet8.pt
+      sgmos-tools train stores/00 --val stores/08 --variant features --init semantic.pt --out features.pt
     """
     from sgmos_tools.pipelines.progress import RichProgress
     from sgmos_tools.pipelines.train import train as run_train
@@ -92,6 +111,10 @@ def train(
         init=init,
         width=width,
         n_scans=scans,
+        variant=variant,
+        residuals=residuals,
+        semantic_net=semantic_net,
+        mos_net=mos_net,
         lr=lr,
         seed=seed,
         augment=not no_augment,

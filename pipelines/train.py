@@ -159,6 +159,18 @@ def make_validator(val: SequenceStore | None, stage: str, device: Any, batch: in
     return validate_semantic
 
 
+def _take_semantic(model: Any, donor: Any, init: Any) -> None:
+    """Copy the semantic module of the --init checkpoint into a new variant (same module type required)."""
+    if model.semantic is None:
+        return
+    if donor is None or type(donor) is not type(model.semantic):
+        have = "none" if donor is None else type(donor).__name__
+        raise ConfigError(
+            f"--init {init}: its semantic module ({have}) is not the variant's ({type(model.semantic).__name__})"
+        )
+    model.semantic.load_state_dict(donor.state_dict())
+
+
 def train(
     stores: list[str | Path],
     out: str | Path,
@@ -176,7 +188,11 @@ def train(
     resume: str | Path | None = None,
     init: str | Path | None = None,
     width: int = 32,
-    n_scans: int = 2,
+    n_scans: int | None = None,
+    variant: str | None = None,
+    residuals: int | None = None,
+    semantic_net: str | None = None,
+    mos_net: str | None = None,
     lr: float = 0.01,
     seed: int = 0,
     augment: bool = True,
@@ -184,11 +200,17 @@ def train(
     progress: Progress | None = None,
 ) -> TrainResult:
     """Train SG-MOS and keep the checkpoint with the best validation figure at ``out`` (the last one without
-    ``val``); ``out`` with .state.pt beside it holds the training state after every epoch for ``resume``."""
+    ``val``); ``out`` with .state.pt beside it holds the training state after every epoch for ``resume``.
+
+    ``variant`` names a row of the paper (or a free composition such as ``r0+residual+f0+fk``; models/variants.py),
+    with ``n_scans``, ``residuals``, ``semantic_net``, ``mos_net`` overriding its parts; default SG-MOS. With
+    ``init`` and no variant options the network is the checkpoint's; with both, the new variant takes the
+    checkpoint's semantic module (a semantic module trained once serves every row)."""
     import torch
 
     from sgmos_tools.models.checkpoint import load_checkpoint, save_checkpoint
     from sgmos_tools.models.sgmos import SGMOS
+    from sgmos_tools.models.variants import SGMOS_DEFAULT, get_variant
     from sgmos_tools.sensors import Sensor
     from sgmos_tools.training.augment import Augmenter
     from sgmos_tools.training.dataset import MOSDataset
@@ -207,6 +229,17 @@ def train(
         raise ConfigError("--stage semantic trains on ground-truth semantic labels only")
     if resume is not None and init is not None:
         raise ConfigError("give --resume or --init, not both")
+    composed = any(x is not None for x in (variant, n_scans, residuals, semantic_net, mos_net))
+    chosen = get_variant(
+        variant or SGMOS_DEFAULT, scans=n_scans, residuals=residuals, semantic=semantic_net, mos=mos_net
+    )
+    if resume is not None and composed:
+        raise ConfigError("--resume continues the network of its state; drop --variant/--scans/--residuals")
+    donor = None
+    if init is not None and composed:
+        from sgmos_tools.training.demo import resolve_model
+
+        donor = load_checkpoint(resolve_model(init))[0].semantic
     dist = world_from_env()
     dev = resolve_device(device, dist)
     init_process_group(dist, dev)
@@ -219,16 +252,17 @@ def train(
         state = None
         if resume is not None:
             state = load_state(resume)
-            mc = dict(state["model_config"])
-            model = SGMOS(Sensor.from_dict(dict(state["sensor"])), int(mc.pop("n_scans")), **mc)
+            model = SGMOS.from_config(Sensor.from_dict(dict(state["sensor"])), dict(state["model_config"]))
             model.load_state_dict(state["model"])
             cfg = TrainConfig(**{**state["config"], "epochs": epochs, "workers": workers})
-        elif init is not None:
+        elif init is not None and not composed:
             from sgmos_tools.training.demo import resolve_model
 
             model, _ = load_checkpoint(resolve_model(init))
         else:
-            model = SGMOS(sens, n_scans, width=width)
+            model = SGMOS(sens, width=width, variant=chosen, semantic_width=None if donor is None else donor.width)
+            if donor is not None:
+                _take_semantic(model, donor, init)
         if val_store is not None and (val_store.sensor.H, val_store.sensor.W) != (model.sensor.H, model.sensor.W):
             raise ConfigError(f"validation store {val_store.root} holds {val_store.sensor.H}x{val_store.sensor.W}")
         model = model.to(dev)
@@ -253,6 +287,7 @@ def train(
             "labels": labels,
             "confidence": confidence,
             "init": None if init is None else str(init),
+            "variant": model.variant.to_dict(),
             "config": asdict(cfg),
             "class_weights": weights.tolist(),
             "world_size": dist.world,

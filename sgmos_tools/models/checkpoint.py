@@ -23,7 +23,8 @@ from ..sensors import Sensor
 from .sgmos import SGMOS
 
 CHECKPOINT_FORMAT = "sgmos-checkpoint"
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2  # 2: config records the variant; a module a variant lacks is stored as {}
+READABLE_VERSIONS = (1, 2)  # 1: always the SG-MOS row (R0, F0, F1->0 ...), both modules SalsaNext
 REQUIRED = ("format", "version", "config", "sensor", "normalisation", "classes", "semantic", "mos", "provenance")
 
 
@@ -41,7 +42,7 @@ def refusal(error: Exception) -> str:
 
 def checkpoint_dict(model: SGMOS, *, provenance: dict[str, Any]) -> dict[str, Any]:
     """The checkpoint content for ``model`` (weights on the CPU)."""
-    cpu = {"semantic": model.semantic.state_dict(), "mos": model.mos.state_dict()}
+    cpu = {name: {} if m is None else m.state_dict() for name, m in (("semantic", model.semantic), ("mos", model.mos))}
     return {
         "format": CHECKPOINT_FORMAT,
         "version": CHECKPOINT_VERSION,
@@ -77,9 +78,11 @@ def read_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> dic
         raise CheckpointError(
             path, "not an sgmos-tools checkpoint (for published SalsaNext weights use import-weights)"
         )
-    if ckpt.get("version") != CHECKPOINT_VERSION:
+    if ckpt.get("version") not in READABLE_VERSIONS:
         raise CheckpointError(
-            path, f"checkpoint format version {ckpt.get('version')!r} is not supported (this is {CHECKPOINT_VERSION})"
+            path,
+            f"checkpoint format version {ckpt.get('version')!r} is not supported "
+            f"(this reads {', '.join(map(str, READABLE_VERSIONS))})",
         )
     missing = [k for k in REQUIRED if k not in ckpt]
     if missing:
@@ -94,18 +97,16 @@ def model_from_checkpoint(ckpt: dict[str, Any], path: str | Path = "<checkpoint>
         norm = ckpt["normalisation"]
         sensor = sensor.with_stats(tuple(norm["means"]), tuple(norm["stds"]))
         cfg = dict(ckpt["config"])
-        model = SGMOS(
-            sensor,
-            int(cfg["n_scans"]),
-            width=int(cfg["width"]),
-            semantic_width=int(cfg["semantic_width"]),
-            n_semantic=int(cfg["n_semantic"]),
-            n_classes=int(cfg["n_classes"]),
-            freeze_semantic=bool(cfg.get("freeze_semantic", True)),
-        )
+        if ckpt["version"] == 1:
+            cfg.pop("variant", None)
+        model = SGMOS.from_config(sensor, cfg)
     except (ConfigError, KeyError, TypeError, ValueError) as e:
         raise CheckpointError(path, f"bad network description in checkpoint: {e}") from None
     for name, module in (("semantic", model.semantic), ("mos", model.mos)):
+        if module is None:
+            if ckpt[name]:
+                raise CheckpointError(path, f"variant {model.variant.name} has no {name} module but weights for one")
+            continue
         load_module_state(module, ckpt[name], path, what=f"{name} module")
     return model
 

@@ -1,4 +1,5 @@
-"""The SG-MOS network (method.md section 1): semantic SalsaNext on every scan, ASA, MOS SalsaNext.
+"""The SG-MOS network (method.md section 1) composed from parts: semantic module on every scan it needs, ASA,
+MOS module on the inputs a ``Variant`` names (models/variants.py); every row of the paper's tables and LMNet.
 
 Callers pass the range images as stored (range, x, y, z, intensity; range -1 where empty); the per-channel
 normalisation and the valid mask are applied inside, from buffers set from the sensor's statistics.
@@ -6,6 +7,7 @@ normalisation and the valid mask are applied inside, from buffers set from the s
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import torch
@@ -14,17 +16,29 @@ from torch import nn
 from ..labels import NUM_SEMANTIC
 from ..sensors import Sensor
 from .asa import asa
+from .rangenet import RangeNet
+from .residual import residual_images
 from .salsanext import PUBLISHED_WIDTH, SalsaNext
+from .variants import FEATURE_INPUTS, SGMOS_DEFAULT, VARIANTS, Variant
 
 N_MOS_CLASSES = 3
+MOVABLE_SEMANTIC = tuple(range(1, 9))  # car, bicycle, motorcycle, truck, other-vehicle, person, bicyclist, motorcyclist
+
+
+def make_module(arch: str, in_channels: int, n_classes: int, width: int) -> nn.Module:
+    """SalsaNext or RangeNet++ with the given inputs, classes and width."""
+    net = {"salsanext": SalsaNext, "rangenet": RangeNet}[arch]
+    return net(in_channels, n_classes, width=width)
 
 
 class SGMOS(nn.Module):
     """Semantics-guided MOS: ``forward(ranges (B, S, 5, H, W), rel_poses (B, S-1, 4, 4)) -> (B, 3, H, W)`` probs.
 
     Scan 0 of ``ranges`` is the current scan, scan k the k-th previous; rel_poses[:, k-1] = T_k^0 takes the points
-    of scan k into the frame of scan 0. The MOS module sees [R0 normalised, F0, F1->0, ..., F(S-1)->0], i.e.
-    5 + 20 * n_scans channels. The semantic module is frozen by default (no gradients, kept in eval mode).
+    of scan k into the frame of scan 0; S is ``n_scans`` (the variant's loaded scans). By default (the paper's
+    final row) the MOS module sees [R0 normalised, F0, F1->0, ..., F(S-1)->0]; ``variant`` picks any other row.
+    The semantic module is frozen by default (no gradients, kept in eval mode); ``semantic`` / ``mos`` are None in
+    variants without that module.
     """
 
     def __init__(
@@ -37,18 +51,27 @@ class SGMOS(nn.Module):
         n_semantic: int = NUM_SEMANTIC,
         n_classes: int = N_MOS_CLASSES,
         freeze_semantic: bool = True,
+        variant: Variant | None = None,
     ) -> None:
         super().__init__()
-        if n_scans < 2:
-            raise ValueError(f"SG-MOS needs at least 2 scans (the current and one previous), got {n_scans}")
+        if variant is None:
+            if n_scans < 2:
+                raise ValueError(f"SG-MOS needs at least 2 scans (the current and one previous), got {n_scans}")
+            variant = dataclasses.replace(VARIANTS[SGMOS_DEFAULT], scans=n_scans)
+        self.variant = variant.check()
         self.sensor = sensor
-        self.n_scans = n_scans
+        self.n_scans = variant.loaded_scans
         self.n_semantic = n_semantic
         self.n_classes = n_classes
         self.width = width
         self.semantic_width = width if semantic_width is None else semantic_width
-        self.semantic = SalsaNext(5, n_semantic, width=self.semantic_width)
-        self.mos = SalsaNext(5 + n_semantic * n_scans, n_classes, width=width)
+        self.semantic: nn.Module | None = None
+        self.mos: nn.Module | None = None
+        if variant.needs_semantic:
+            assert variant.semantic is not None
+            self.semantic = make_module(variant.semantic, 5, n_semantic, self.semantic_width)
+        if variant.mos is not None:
+            self.mos = make_module(variant.mos, variant.mos_channels(n_semantic), n_classes, width)
         self.register_buffer("means", torch.tensor(sensor.means, dtype=torch.float32).view(1, 5, 1, 1))
         self.register_buffer("stds", torch.tensor(sensor.stds, dtype=torch.float32).view(1, 5, 1, 1))
         self.freeze_semantic = False
@@ -57,17 +80,36 @@ class SGMOS(nn.Module):
     def config(self) -> dict[str, Any]:
         """What it takes to rebuild this network (stored in checkpoints)."""
         return {
-            "n_scans": self.n_scans,
+            "n_scans": self.variant.scans,
             "width": self.width,
             "semantic_width": self.semantic_width,
             "n_semantic": self.n_semantic,
             "n_classes": self.n_classes,
             "freeze_semantic": self.freeze_semantic,
+            "variant": self.variant.to_dict(),
         }
+
+    @classmethod
+    def from_config(cls, sensor: Sensor, config: dict[str, Any]) -> SGMOS:
+        """Rebuild from ``config()`` output; configs without a variant (format 1) are the SG-MOS row."""
+        cfg = dict(config)
+        variant = Variant.from_dict(dict(cfg["variant"])) if cfg.get("variant") else None
+        return cls(
+            sensor,
+            int(cfg["n_scans"]),
+            width=int(cfg["width"]),
+            semantic_width=int(cfg["semantic_width"]),
+            n_semantic=int(cfg["n_semantic"]),
+            n_classes=int(cfg["n_classes"]),
+            freeze_semantic=bool(cfg.get("freeze_semantic", True)),
+            variant=variant,
+        )
 
     def set_semantic_frozen(self, frozen: bool = True) -> None:
         """Freeze (no gradients, eval mode kept even under .train()) or unfreeze the semantic module."""
         self.freeze_semantic = frozen
+        if self.semantic is None:
+            return
         for p in self.semantic.parameters():
             p.requires_grad_(not frozen)
         if frozen:
@@ -77,7 +119,7 @@ class SGMOS(nn.Module):
 
     def train(self, mode: bool = True) -> SGMOS:
         super().train(mode)
-        if self.freeze_semantic:
+        if self.freeze_semantic and self.semantic is not None:
             self.semantic.eval()
         return self
 
@@ -88,29 +130,69 @@ class SGMOS(nn.Module):
 
     def semantic_features(self, ranges: torch.Tensor) -> torch.Tensor:
         """(B, S, 5, H, W) -> (B, S, n_semantic, H, W) softmax features, all scans in one pass."""
+        assert self.semantic is not None
         B, S = ranges.shape[:2]
         x = self.normalise(ranges.reshape(B * S, *ranges.shape[2:]))
         with torch.set_grad_enabled(torch.is_grad_enabled() and not self.freeze_semantic):
             f = self.semantic(x)
         return f.reshape(B, S, *f.shape[1:])
 
+    def _moved(self, feats: torch.Tensor, ranges: torch.Tensor, rel_poses: torch.Tensor, k: int) -> torch.Tensor:
+        prev = ranges[:, k]
+        return asa(feats[:, k], prev[:, 1:4], prev[:, 0] > 0, rel_poses[:, k - 1], self.sensor)  # type: ignore[return-value]
+
     def mos_input(self, ranges: torch.Tensor, rel_poses: torch.Tensor) -> torch.Tensor:
-        """The (B, 5 + 20 * S, H, W) input of the MOS module: [R0 normalised, F0, F1->0, ...]."""
+        """The input of the MOS module, the variant's parts in order (default [R0 normalised, F0, F1->0, ...])."""
         self._check(ranges, rel_poses)
-        S = ranges.shape[1]
-        feats = self.semantic_features(ranges)
-        parts = [self.normalise(ranges[:, 0]), feats[:, 0]]
-        for k in range(1, S):
-            prev = ranges[:, k]
-            parts.append(asa(feats[:, k], prev[:, 1:4], prev[:, 0] > 0, rel_poses[:, k - 1], self.sensor))
+        v = self.variant
+        feats = self.semantic_features(ranges[:, : v.feature_scans]) if FEATURE_INPUTS & set(v.inputs) else None
+        parts: list[torch.Tensor] = []
+        for name in v.inputs:
+            if name == "r0":
+                parts.append(self.normalise(ranges[:, 0]))
+            elif name == "residual":
+                parts.append(residual_images(ranges, rel_poses, v.residuals, self.sensor))
+            else:
+                assert feats is not None
+                if name == "f0":
+                    parts.append(feats[:, 0])
+                elif name == "f0-f1":
+                    parts.append(feats[:, 0] - self._moved(feats, ranges, rel_poses, 1))
+                elif name == "fk":
+                    parts += [self._moved(feats, ranges, rel_poses, k) for k in range(1, v.scans)]
+                else:  # fk-raw: concatenated without ASA
+                    parts += [feats[:, k] for k in range(1, v.scans)]
         return torch.cat(parts, dim=1)
 
     def forward_logits(self, ranges: torch.Tensor, rel_poses: torch.Tensor) -> torch.Tensor:
-        """MOS scores before the softmax, (B, 3, H, W) (for a numerically stable loss)."""
+        """MOS scores before the softmax, (B, 3, H, W) (for a numerically stable loss); what the MOS stage trains,
+        so the semantics-at-end mask of ``forward`` is not in it."""
+        if self.mos is None:
+            self._check(ranges, rel_poses)
+            return torch.log(self._movable_probs(self.semantic_features(ranges[:, :1])[:, 0]).clamp_min(1e-12))
         return self.mos.forward_logits(self.mos_input(ranges, rel_poses))
 
     def forward(self, ranges: torch.Tensor, rel_poses: torch.Tensor) -> torch.Tensor:
-        return torch.softmax(self.forward_logits(ranges, rel_poses), dim=1)
+        if self.mos is None:
+            return torch.exp(self.forward_logits(ranges, rel_poses))
+        probs = torch.softmax(self.forward_logits(ranges, rel_poses), dim=1)
+        if self.variant.semantics_at_end:
+            sem = self.semantic_features(ranges[:, :1])[:, 0].argmax(dim=1)
+            movable = torch.zeros_like(sem, dtype=torch.bool)
+            for c in MOVABLE_SEMANTIC:
+                movable |= sem == c
+            static = probs[:, 1] + torch.where(movable, 0.0, probs[:, 2])
+            probs = torch.stack([probs[:, 0], static, torch.where(movable, probs[:, 2], 0.0)], dim=1)
+        return probs
+
+    def _movable_probs(self, feats: torch.Tensor) -> torch.Tensor:
+        """(B, 3, H, W) from semantic probabilities: moving wins where the best movable class beats the rest."""
+        movable = torch.zeros(feats.shape[1], dtype=torch.bool, device=feats.device)
+        movable[list(MOVABLE_SEMANTIC)] = True
+        best_moving = feats[:, movable].amax(dim=1)
+        best_static = feats[:, ~movable].amax(dim=1)
+        p = best_moving / (best_moving + best_static).clamp_min(1e-12)
+        return torch.stack([torch.zeros_like(p), 1.0 - p, p], dim=1)
 
     def _check(self, ranges: torch.Tensor, rel_poses: torch.Tensor) -> None:
         H, W = self.sensor.H, self.sensor.W

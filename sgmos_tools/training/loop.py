@@ -104,10 +104,17 @@ class StageNet(nn.Module):
 
 
 def prepare_stage(model: nn.Module, stage: str) -> None:
-    """mos: semantic module frozen, MOS trainable; semantic: the reverse."""
+    """mos: semantic module frozen, MOS trainable; semantic: the reverse. ConfigError when the variant has no
+    module for the stage (a variant without MOS module trains its semantic module only, and the reverse)."""
+    name = getattr(getattr(model, "variant", None), "name", "this network")
+    if stage == "mos" and model.mos is None:
+        raise ConfigError(f"variant {name} has no MOS module: train its semantic module (--stage semantic)")
+    if stage == "semantic" and model.semantic is None:
+        raise ConfigError(f"variant {name} has no semantic module: train it with --stage mos")
     model.set_semantic_frozen(stage == "mos")
-    for p in model.mos.parameters():
-        p.requires_grad_(stage == "mos")
+    if model.mos is not None:
+        for p in model.mos.parameters():
+            p.requires_grad_(stage == "mos")
 
 
 def save_state(path: Path, state: dict[str, Any]) -> None:
