@@ -28,10 +28,15 @@ def import_weights(
         int | None, typer.Option("--width", help="Width of a fresh MOS module (default: the semantic one's).")
     ] = None,
     seed: Annotated[int, typer.Option(help="Seed of a fresh MOS module's initial weights.")] = 0,
+    variant: Annotated[
+        str | None,
+        typer.Option("--variant", help="Network variant to build around the weights (default sgmos; see `variants`)."),
+    ] = None,
     force: ForceOpt = False,
     json: JsonOpt = False,
 ) -> None:
-    """Put a published SalsaNext semantic model (5 inputs, 20 classes) into an SG-MOS checkpoint.
+    """Put a published SalsaNext semantic model (5 inputs, 20 classes) into an SG-MOS checkpoint, or LiDAR-MOS's
+    LMNet weights (SalsaNext, 5 + N inputs, 3 classes: model_salsanext_residual_N) into an lmnet checkpoint.
 
     The file is untrusted input: weights only, a file that would run code is refused; 'module.' prefixes go.
 
@@ -41,10 +46,11 @@ def import_weights(
 
       sgmos-tools import-weights SalsaNext.pth --out semantic-only.pt
       sgmos-tools import-weights SalsaNext.pth --mos trained.pt --out ckpt.pt
+      sgmos-tools import-weights model_salsanext_residual_8/SalsaNext_valid_best --out lmnet8.pt
     """
     from sgmos_tools.pipelines.import_weights import import_weights as run
 
-    r = run(src, out, sensor=sensor, n_scans=scans, mos=mos, mos_width=width, seed=seed, force=force)
+    r = run(src, out, sensor=sensor, n_scans=scans, mos=mos, mos_width=width, seed=seed, force=force, variant=variant)
     data = {
         "out": str(r.out),
         "semantic_keys": r.semantic_keys,
@@ -52,14 +58,19 @@ def import_weights(
         "mos": r.mos,
         "n_scans": r.n_scans,
         "sensor": r.sensor,
+        "variant": r.variant,
     }
     if json:
         import json as _json
 
         typer.echo(_json.dumps(data, indent=1))
         return
+    if r.variant == "lmnet":
+        stdout_console().print(f"wrote [bold]{r.out}[/]: lmnet, MOS module from {r.mos}", highlight=False)
+        return
     stdout_console().print(
-        f"wrote [bold]{r.out}[/]: semantic module from {src} ({r.semantic_keys} tensors, width {r.semantic_width}), "
+        f"wrote [bold]{r.out}[/] ({r.variant}): semantic module from {src} ({r.semantic_keys} tensors, "
+        f"width {r.semantic_width}), "
         f"MOS module {r.mos}, {r.n_scans} scans, sensor {r.sensor}",
         highlight=False,
     )

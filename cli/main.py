@@ -7,6 +7,7 @@ from typing import Annotated
 import typer
 
 from . import build_map, evaluate, evaluate_map, import_weights, info, preprocess, render, run, segment, simulate, train
+from . import variants as variants_cmd
 
 app = typer.Typer(
     name="sgmos-tools",
@@ -35,6 +36,7 @@ app.command("segment", rich_help_panel=MODEL)(segment.segment)
 app.command("train", rich_help_panel=MODEL)(train.train)
 app.command("evaluate", rich_help_panel=MODEL)(evaluate.evaluate)
 app.command("import-weights", rich_help_panel=MODEL)(import_weights.import_weights)
+app.command("variants", rich_help_panel=MODEL)(variants_cmd.variants)
 app.command("run", rich_help_panel=DATA)(run.run)
 
 

@@ -1,4 +1,5 @@
-"""import-weights: a published SalsaNext semantic state_dict -> an SG-MOS checkpoint (semantic module filled in).
+"""import-weights: a published SalsaNext semantic state_dict -> an SG-MOS checkpoint (semantic module filled in),
+or LiDAR-MOS's published LMNet weights (a SalsaNext with 5 + N inputs and 3 classes) -> an ``lmnet`` checkpoint.
 
 The published SalsaNext files are ``torch.save({'state_dict': ..., ...})`` of a DataParallel model, so keys may
 start with ``module.``; a bare state_dict is accepted too. Like checkpoints they are untrusted: read with
@@ -13,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from sgmos_tools.errors import CheckpointError, InputError
+from sgmos_tools.errors import CheckpointError, ConfigError, InputError
 from sgmos_tools.sensors import get_sensor
 
 PREFIXES = ("module.", "model.")
@@ -27,6 +28,7 @@ class ImportResult:
     mos: str  # "fresh (seed N)" or where the MOS weights came from
     n_scans: int
     sensor: str
+    variant: str = "sgmos"
 
 
 def _numpy_scalar_globals() -> list[Any]:
@@ -85,6 +87,34 @@ def salsanext_from_state(state: dict[str, Any], path: str | Path, *, what: str) 
     return net
 
 
+def import_lmnet(src: Path, out: Path, net: Any, *, sensor: str | None) -> ImportResult:
+    """LMNet residual weights (SalsaNext, 5 + N inputs, 3 classes) as the MOS module of the ``lmnet`` variant."""
+    from sgmos_tools.models.checkpoint import file_sha256, save_checkpoint
+    from sgmos_tools.models.sgmos import SGMOS
+    from sgmos_tools.models.variants import get_variant
+
+    n = net.in_channels - 5
+    if n < 1:
+        raise CheckpointError(src, f"3-class weights with {net.in_channels} inputs: LMNet takes 5 + N (N >= 1)")
+    try:
+        variant = get_variant("lmnet", residuals=n)
+    except ConfigError as e:
+        raise CheckpointError(src, f"LMNet weights with {n} residual images: {e}") from None
+    sens = get_sensor(sensor or "hdl64")
+    model = SGMOS(sens, width=net.width, variant=variant)
+    assert model.mos is not None
+    model.mos.load_state_dict(net.state_dict())
+    provenance = {
+        "made_by": "sgmos-tools import-weights",
+        "mos_from": str(src),
+        "mos_sha256": file_sha256(src),
+        "layout": f"LMNet (LiDAR-MOS) SalsaNext residual, N={n}",
+        "trained": True,
+    }
+    save_checkpoint(out, model, provenance=provenance)
+    return ImportResult(out, 0, 0, f"{src} (LMNet, {n} residual images)", model.n_scans, sens.name, variant.name)
+
+
 def import_weights(
     src: str | Path,
     out: str | Path,
@@ -95,24 +125,30 @@ def import_weights(
     mos_width: int | None = None,
     seed: int = 0,
     force: bool = False,
+    variant: str | None = None,
 ) -> ImportResult:
-    """Write ``out`` (an SG-MOS checkpoint) with the semantic module from ``src``."""
+    """Write ``out`` (an SG-MOS checkpoint, or the ``variant`` named) with the semantic module from ``src``;
+    3-class weights in ``src`` are LMNet's and become an ``lmnet`` checkpoint."""
     import torch
 
     from sgmos_tools.models.checkpoint import (
         CHECKPOINT_FORMAT,
         file_sha256,
+        load_module_state,
         model_from_checkpoint,
         read_checkpoint,
         save_checkpoint,
     )
     from sgmos_tools.models.sgmos import SGMOS
+    from sgmos_tools.models.variants import SGMOS_DEFAULT, get_variant
     from sgmos_tools.sensors import Sensor
 
     src, out = Path(src), Path(out)
     if out.exists() and not force:
         raise InputError(out, "exists; use --force to overwrite it")
     semantic = salsanext_from_state(read_state_dict(src), src, what="semantic module")
+    if semantic.n_classes == 3 and mos is None and variant in (None, "lmnet"):
+        return import_lmnet(src, out, semantic, sensor=sensor)
     if semantic.in_channels != 5 or semantic.n_classes != 20:
         raise CheckpointError(
             src,
@@ -134,6 +170,10 @@ def import_weights(
         else:
             mos_net = salsanext_from_state(read_state_dict(mos), mos, what="MOS module")
         mos_desc = f"{mos} (sha256 {file_sha256(mos)[:16]})"
+        if mos_net is None:
+            raise CheckpointError(mos, "checkpoint has no MOS module")
+    if mos_net is not None and variant is None:
+        assert mos is not None
         if mos_net.n_classes != 3 or (mos_net.in_channels - 5) % 20 or mos_net.in_channels < 45:
             raise CheckpointError(
                 mos,
@@ -144,14 +184,23 @@ def import_weights(
         if n_scans is not None and n_scans != scans_in_mos:
             raise CheckpointError(mos, f"MOS module takes {scans_in_mos} scans, --scans asked for {n_scans}")
         n_scans = scans_in_mos
-    n_scans = 2 if n_scans is None else n_scans
     sens = get_sensor(sensor) if sensor is not None else (mos_sensor or get_sensor("hdl64"))
     width = mos_net.width if mos_net is not None else (mos_width or semantic.width)
+    try:
+        scans = n_scans if variant is not None else (2 if n_scans is None else n_scans)
+        chosen = get_variant(variant or SGMOS_DEFAULT, scans=scans)
+    except ConfigError as e:
+        raise ConfigError(f"--variant: {e}") from None
+    if chosen.semantic != "salsanext":
+        raise ConfigError(f"variant {chosen.name} has no SalsaNext semantic module to put these weights in")
     torch.manual_seed(seed)
-    model = SGMOS(sens, n_scans, width=width, semantic_width=semantic.width)
+    model = SGMOS(sens, width=width, semantic_width=semantic.width, variant=chosen)
+    assert model.semantic is not None
     model.semantic.load_state_dict(semantic.state_dict())
     if mos_net is not None:
-        model.mos.load_state_dict(mos_net.state_dict())
+        if model.mos is None or type(model.mos) is not type(mos_net):
+            raise CheckpointError(mos, f"variant {chosen.name} has no SalsaNext MOS module for these weights")
+        load_module_state(model.mos, mos_net.state_dict(), mos, what=f"MOS module of {chosen.name}")
     provenance = {
         "made_by": "sgmos-tools import-weights",
         "semantic_from": str(src),
@@ -160,4 +209,6 @@ def import_weights(
         "trained": mos_net is not None,
     }
     save_checkpoint(out, model, provenance=provenance)
-    return ImportResult(out, len(semantic.state_dict()), semantic.width, mos_desc, n_scans, sens.name)
+    return ImportResult(
+        out, len(semantic.state_dict()), semantic.width, mos_desc, model.n_scans, sens.name, chosen.name
+    )

@@ -201,3 +201,30 @@ class SGMOS(nn.Module):
         want = (ranges.shape[0], self.n_scans - 1, 4, 4)
         if tuple(rel_poses.shape) != want:
             raise ValueError(f"rel_poses must be {want}, got {tuple(rel_poses.shape)}")
+
+
+def variant_summary(
+    variant: Variant, *, width: int = PUBLISHED_WIDTH, n_semantic: int = NUM_SEMANTIC
+) -> dict[str, Any]:
+    """Name, MOS inputs and parameter counts of a variant (built on the meta device: no memory, no weights).
+
+    ``params``: the whole network with every module trainable (as the paper counts); ``mos_params``: what
+    ``train --stage mos`` trains (the semantic module frozen).
+    """
+    from ..sensors import get_sensor
+    from .salsanext import count_trainable
+
+    with torch.device("meta"):
+        model = SGMOS(get_sensor("hdl64"), width=width, n_semantic=n_semantic, variant=variant, freeze_semantic=False)
+    return {
+        "name": variant.name,
+        "description": variant.description,
+        "inputs": list(variant.inputs),
+        "mos_channels": variant.mos_channels(n_semantic),
+        "scans": variant.scans,
+        "residuals": variant.residuals,
+        "semantic": variant.semantic if variant.needs_semantic else None,
+        "mos": variant.mos,
+        "params": count_trainable(model),
+        "mos_params": 0 if model.mos is None else count_trainable(model.mos),
+    }

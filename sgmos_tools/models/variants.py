@@ -208,6 +208,8 @@ def get_variant(
     else:
         raise ConfigError(f"unknown variant {name!r}; `sgmos-tools variants` lists them (or give inputs like r0+f0+fk)")
     changes: dict[str, Any] = {}
+    if base.name == "custom" and "residual" in base.inputs and residuals is None:
+        changes["residuals"] = 1
     if scans is not None:
         changes["scans"] = scans
     if residuals is not None:
