@@ -1,0 +1,82 @@
+"""LMNet residual images: the numba (preprocessing) and torch (training-time) versions agree pixel for pixel, and
+both match a plain numpy reference written from the definition, on real KITTI scans with their real poses."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from network_fixtures import one_torch_thread  # noqa: F401 (autouse)
+from projection_reference import reference_project
+
+from sgmos_tools import get_sensor, project
+from sgmos_tools.geometry import relative_pose
+from sgmos_tools.io.kitti import calib_tr, camera_to_lidar, read_bin, read_calib, read_poses
+from sgmos_tools.models.residual import residual_images
+from sgmos_tools.projection.residual import residual_stack
+
+SENSOR = get_sensor("hdl64")  # the full 64 x 2048 image of the paper
+
+
+def reference_residual(cur: np.ndarray, prev_points: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """|r0 - r_k->0| / r0 where both images have a point, else 0; r_k->0 from the previous scan's winners."""
+    prev_img = reference_project(prev_points, SENSOR)[0]
+    keep = prev_img[0] > 0
+    xyz = prev_img[1:4, keep].T.astype(np.float64)
+    moved = (xyz @ T[:3, :3].T + T[:3, 3]).astype(np.float32)
+    pts = np.concatenate([moved, np.zeros((len(moved), 1), np.float32)], axis=1)
+    rk0 = reference_project(pts, SENSOR)[0][0]
+    r0 = cur[0]
+    out = np.zeros_like(r0)
+    both = (r0 > 0) & (rk0 > 0)
+    out[both] = np.abs(r0[both] - rk0[both]) / r0[both]
+    return out
+
+
+@pytest.fixture(scope="module")
+def kitti_scans(kitti_seq):
+    tr = calib_tr(read_calib(kitti_seq / "calib.txt"))
+    poses = camera_to_lidar(read_poses(kitti_seq / "poses.txt"), tr)
+    points = [read_bin(kitti_seq / "velodyne" / f"{i:06d}.bin") for i in (5, 4, 2)]  # current, 1st and 3rd before
+    ranges = np.stack([project(p, SENSOR).image for p in points])
+    rel = np.stack([relative_pose(poses[5], poses[i]) for i in (4, 2)])
+    return points, ranges, rel
+
+
+def test_numba_and_torch_residuals_agree_on_real_scans(kitti_scans) -> None:
+    _, ranges, rel = kitti_scans
+    cpu = residual_stack(ranges, rel, 2, SENSOR)
+    gpu_path = residual_images(torch.from_numpy(ranges)[None], torch.from_numpy(rel)[None], 2, SENSOR)[0].numpy()
+    assert cpu.shape == (2, 64, 2048) and cpu.dtype == np.float32
+    np.testing.assert_array_equal(gpu_path, cpu)
+
+
+def test_residuals_match_the_definition(kitti_scans) -> None:
+    points, ranges, rel = kitti_scans
+    got = residual_stack(ranges, rel, 2, SENSOR)
+    for k in range(2):
+        want = reference_residual(ranges[0], points[k + 1], rel[k])
+        # matmul and elementwise transforms round differently in the last float64 bit: a few edge pixels may move
+        same = np.isclose(got[k], want, rtol=1e-6, atol=1e-7)
+        assert same.mean() > 0.999
+        valid = ranges[0, 0] > 0
+        seen = np.count_nonzero(got[k][valid]) / np.count_nonzero(valid)
+        assert seen > (0.65, 0.5)[k]  # seen by both: measured 71 % one frame back, 57 % three frames back
+    # moved by the real pose (2.6 m, three frames back), the static scene lines up: measured mean residual 0.055,
+    # against 0.106 not moved and 0.168 moved the wrong way
+    m_pose = got[1][got[1] > 0].mean()
+    for wrong in (np.eye(4), np.linalg.inv(rel[1])):
+        res = residual_stack(ranges[[0, 2]], wrong[None], 1, SENSOR)[0]
+        assert m_pose < 0.7 * res[res > 0].mean()
+
+
+def test_empty_pixels_give_zero_and_identity_gives_zero() -> None:
+    rng = np.random.default_rng(0)
+    pts = np.concatenate([rng.uniform(-30, 30, (20000, 3)), rng.uniform(0, 1, (20000, 1))], 1).astype(np.float32)
+    img = project(pts, SENSOR).image
+    ranges = np.stack([img, img])
+    res = residual_stack(ranges, np.eye(4)[None], 1, SENSOR)
+    assert np.all(res == 0)  # the same scan, not moved: every pixel lands on itself
+    empty = img.copy()
+    empty[0] = -1
+    assert np.all(residual_stack(np.stack([img, empty]), np.eye(4)[None], 1, SENSOR) == 0)
