@@ -1,0 +1,138 @@
+"""LMNet as a first-class baseline: LiDAR-MOS's published weight layout (a SalsaNext state_dict with 5 + N inputs
+and 3 classes, DataParallel 'module.' keys) imports, segments and evaluates end to end; `train --variant lmnet`
+and other rows train, segment and evaluate by name."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+from sgmos_tools.cli.main import app
+from training_fixtures import TINY, make_store, torch_one_thread  # noqa: F401 (autouse fixture)
+from typer.testing import CliRunner
+
+from sgmos_tools.models.checkpoint import load_checkpoint
+from sgmos_tools.models.salsanext import SalsaNext
+from sgmos_tools.projection.residual import residual_stack
+from sgmos_tools.training.dataset import scan_inputs
+
+N = 2
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory: pytest.TempPathFactory):
+    return make_store(tmp_path_factory.mktemp("lmnet") / "seq", frames=6, seed=3)
+
+
+@pytest.fixture(scope="module")
+def sensor_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("sensor") / "tiny16.json"
+    path.write_text(json.dumps(TINY.to_dict()))
+    return path
+
+
+def published_lmnet(path: Path) -> SalsaNext:
+    """A file laid out like LiDAR-MOS's model_salsanext_residual_N/SalsaNext_valid_best."""
+    torch.manual_seed(5)
+    net = SalsaNext(5 + N, 3, width=4)
+    with torch.no_grad():
+        for m in net.modules():
+            if isinstance(m, torch.nn.BatchNorm2d):
+                m.running_mean.uniform_(-0.3, 0.3)
+                m.running_var.uniform_(0.5, 2.0)
+    state = {f"module.{k}": v for k, v in net.state_dict().items()}
+    torch.save({"epoch": 149, "state_dict": state, "info": {"best_val_iou": 0.5}}, path)
+    return net.eval()
+
+
+def test_published_lmnet_weights_import_and_segment(store, sensor_file: Path, tmp_path: Path) -> None:
+    net = published_lmnet(tmp_path / "SalsaNext_valid_best")
+    out = tmp_path / "lmnet.pt"
+    runner = CliRunner()
+    res = runner.invoke(
+        app,
+        [
+            "import-weights",
+            str(tmp_path / "SalsaNext_valid_best"),
+            "--out",
+            str(out),
+            "--sensor",
+            str(sensor_file),
+            "--json",
+        ],
+    )
+    assert res.exit_code == 0, res.output
+    info = json.loads(res.output)
+    assert info["variant"] == "lmnet" and info["n_scans"] == N + 1
+    model, meta = load_checkpoint(out)
+    assert model.variant.residuals == N and model.semantic is None and meta["provenance"]["trained"]
+
+    # the network's output for a scan is LMNet's: its SalsaNext on [RXYZI normalised, N residuals (numba)]
+    t = 4
+    ranges, poses = scan_inputs(store, t, N + 1)
+    res_img = residual_stack(ranges, poses, N, TINY)
+    img = torch.from_numpy(ranges[0])[None]
+    mean = torch.tensor(TINY.means).view(1, 5, 1, 1)
+    std = torch.tensor(TINY.stds).view(1, 5, 1, 1)
+    x = torch.cat([(img - mean) / std * (img[:, :1] > 0), torch.from_numpy(res_img)[None]], dim=1)
+    with torch.no_grad():
+        want = net(x.float())
+        got = model(torch.from_numpy(ranges)[None], torch.from_numpy(poses).float()[None])
+    torch.testing.assert_close(got, want, rtol=1e-4, atol=1e-5)
+
+    pred = tmp_path / "pred"
+    res = runner.invoke(app, ["segment", str(store.root), "--model", str(out), "--out", str(pred), "--device", "cpu"])
+    assert res.exit_code == 0, res.output
+    assert sorted(p.stem for p in pred.glob("*.label")) == store.names
+    res = runner.invoke(app, ["evaluate", str(pred), "--gt", str(store.root), "--json"])
+    assert res.exit_code == 0, res.output
+    assert "iou_moving" in res.output
+
+
+def test_lmnet_weights_of_the_wrong_shape_are_refused(tmp_path: Path) -> None:
+    torch.save({"state_dict": SalsaNext(5, 3, width=4).state_dict()}, tmp_path / "w.pth")
+    res = CliRunner().invoke(app, ["import-weights", str(tmp_path / "w.pth"), "--out", str(tmp_path / "o.pt")])
+    assert res.exit_code == 2 and "LMNet takes 5 + N" in res.output
+    assert not (tmp_path / "o.pt").exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "residuals"),
+    [(["--variant", "lmnet", "--residuals", "2"], 2), (["--variant", "rxyzi-features-concat"], 0)],
+)
+def test_train_segment_evaluate_by_name(store, tmp_path: Path, args: list[str], residuals: int) -> None:
+    out = tmp_path / "ckpt.pt"
+    runner = CliRunner()
+    common = ["--epochs", "1", "--width", "4", "--batch", "2", "--workers", "0", "--device", "cpu", "-q"]
+    res = runner.invoke(app, ["train", str(store.root), "--out", str(out), *args, *common])
+    assert res.exit_code == 0, res.output
+    model, meta = load_checkpoint(out)
+    assert model.variant.name == args[1] and model.variant.residuals == residuals
+    assert meta["provenance"]["variant"]["name"] == args[1]
+    pred = tmp_path / "pred"
+    res = runner.invoke(app, ["segment", str(store.root), "--model", str(out), "--out", str(pred), "--device", "cpu"])
+    assert res.exit_code == 0, res.output
+    res = runner.invoke(app, ["evaluate", str(pred), "--gt", str(store.root), "--json"])
+    assert res.exit_code == 0 and "iou_moving" in res.output
+
+
+def test_semantic_only_row_trains_its_semantic_module_and_refuses_a_mos_stage(store, tmp_path: Path) -> None:
+    runner = CliRunner()
+    common = ["--epochs", "1", "--width", "4", "--batch", "2", "--workers", "0", "--device", "cpu", "-q"]
+    out = tmp_path / "sem.pt"
+    res = runner.invoke(app, ["train", str(store.root), "--out", str(out), "--variant", "salsanext-movable", *common])
+    assert res.exit_code == 2 and "no MOS module" in res.output
+    res = runner.invoke(
+        app,
+        ["train", str(store.root), "--out", str(out), "--variant", "salsanext-movable", "--stage", "semantic", *common],
+    )
+    assert res.exit_code == 0, res.output
+    model, _ = load_checkpoint(out)
+    assert model.mos is None and model.variant.name == "salsanext-movable"
+    res = runner.invoke(
+        app, ["segment", str(store.root), "--model", str(out), "--out", str(tmp_path / "p"), "--device", "cpu"]
+    )
+    assert res.exit_code == 0, res.output
+    assert sorted(p.stem for p in (tmp_path / "p").glob("*.label")) == store.names
