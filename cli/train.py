@@ -69,6 +69,9 @@ def train(
         str | None, typer.Option("--semantic-net", help="Semantic module: salsanext, rangenet or none.")
     ] = None,
     mos_net: Annotated[str | None, typer.Option("--mos-net", help="MOS module: salsanext or rangenet.")] = None,
+    every: Annotated[
+        int, typer.Option("--every", help="Train on every k-th scan of each store (the paper's ablation subset).")
+    ] = 1,
     lr: Annotated[float, typer.Option(help="Peak learning rate (SGD, momentum 0.9).")] = 0.01,
     seed: Annotated[int, typer.Option(help="Seed of weights, shuffling and augmentation.")] = 0,
     no_augment: Annotated[bool, typer.Option("--no-augment", help="Train without augmentation.")] = False,
@@ -115,6 +118,7 @@ def train(
         residuals=residuals,
         semantic_net=semantic_net,
         mos_net=mos_net,
+        every=every,
         lr=lr,
         seed=seed,
         augment=not no_augment,

@@ -193,6 +193,7 @@ def train(
     residuals: int | None = None,
     semantic_net: str | None = None,
     mos_net: str | None = None,
+    every: int = 1,
     lr: float = 0.01,
     seed: int = 0,
     augment: bool = True,
@@ -272,6 +273,7 @@ def train(
             n_scans=model.n_scans if cfg.stage == "mos" else 1,
             stage=cfg.stage,
             augment=Augmenter(seed=seed) if augment else None,
+            every=every,
         )
         if state is not None:
             weights = torch.tensor(state["weights"], dtype=torch.float32)
@@ -288,6 +290,7 @@ def train(
             "confidence": confidence,
             "init": None if init is None else str(init),
             "variant": model.variant.to_dict(),
+            "every": every,
             "config": asdict(cfg),
             "class_weights": weights.tolist(),
             "world_size": dist.world,

@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 from sgmos_tools.cli.main import app
@@ -136,3 +137,12 @@ def test_semantic_only_row_trains_its_semantic_module_and_refuses_a_mos_stage(st
     )
     assert res.exit_code == 0, res.output
     assert sorted(p.stem for p in (tmp_path / "p").glob("*.label")) == store.names
+
+
+def test_every_kth_scan_keeps_adjacent_previous_scans(store) -> None:
+    from sgmos_tools.training.dataset import MOSDataset
+
+    ds = MOSDataset([store], n_scans=2, every=2)
+    assert [t for _, t in ds.items] == [0, 2, 4]
+    sample = ds[1]  # scan 2: its previous scan is scan 1, not the previous sample (scan 0)
+    assert torch.equal(sample["ranges"][1], torch.from_numpy(np.asarray(store.range_image(1))))

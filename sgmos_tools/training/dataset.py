@@ -99,7 +99,8 @@ class PointLabels:
 class MOSDataset(Dataset):
     """Samples over every scan of every store: ranges (S,5,H,W), poses (S-1,4,4), target (H,W) long.
 
-    ``stage`` 'mos' gives MOS targets (0 ignored, 1 static, 2 moving), 'semantic' the 20 learning classes.
+    ``stage`` 'mos' gives MOS targets (0 ignored, 1 static, 2 moving), 'semantic' the 20 learning classes;
+    ``every`` k keeps scans 0, k, 2k, ... of each store as samples.
     """
 
     def __init__(
@@ -110,7 +111,10 @@ class MOSDataset(Dataset):
         n_scans: int = 2,
         stage: str = "mos",
         augment: Augmenter | None = None,
+        every: int = 1,
     ) -> None:
+        if every < 1:
+            raise ConfigError(f"--every must be at least 1, got {every}")
         if stage not in {"mos", "semantic"}:
             raise ConfigError(f"--stage must be mos or semantic, got {stage!r}")
         if not stores:
@@ -123,7 +127,9 @@ class MOSDataset(Dataset):
         self.n_scans = n_scans
         self.stage = stage
         self.augment = augment
-        self.items = [(si, t) for si, s in enumerate(stores) for t in range(len(s))]
+        # every k-th scan of each store (the paper's ablation subset, sampled at equal intervals); a sample's
+        # previous scans stay the adjacent ones
+        self.items = [(si, t) for si, s in enumerate(stores) for t in range(0, len(s), every)]
         self.epoch = 0
 
     def __len__(self) -> int:
