@@ -201,6 +201,8 @@ def import_weights(
         if model.mos is None or type(model.mos) is not type(mos_net):
             raise CheckpointError(mos, f"variant {chosen.name} has no SalsaNext MOS module for these weights")
         load_module_state(model.mos, mos_net.state_dict(), mos, what=f"MOS module of {chosen.name}")
+    if model.mos is None:
+        mos_desc = "none (the variant has no MOS module)"
     provenance = {
         "made_by": "sgmos-tools import-weights",
         "semantic_from": str(src),
