@@ -95,7 +95,11 @@ def import_lmnet(src: Path, out: Path, net: Any, *, sensor: str | None) -> Impor
 
     n = net.in_channels - 5
     if n < 1:
-        raise CheckpointError(src, f"3-class weights with {net.in_channels} inputs: LMNet takes 5 + N (N >= 1)")
+        raise CheckpointError(
+            src,
+            f"weights map {net.in_channels} inputs to 3 classes: neither a semantic module (5 inputs, 20 classes) "
+            "nor LMNet (5 + N inputs, N >= 1, 3 classes)",
+        )
     try:
         variant = get_variant("lmnet", residuals=n)
     except ConfigError as e:

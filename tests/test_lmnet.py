@@ -95,7 +95,7 @@ def test_published_lmnet_weights_import_and_segment(store, sensor_file: Path, tm
 def test_lmnet_weights_of_the_wrong_shape_are_refused(tmp_path: Path) -> None:
     torch.save({"state_dict": SalsaNext(5, 3, width=4).state_dict()}, tmp_path / "w.pth")
     res = CliRunner().invoke(app, ["import-weights", str(tmp_path / "w.pth"), "--out", str(tmp_path / "o.pt")])
-    assert res.exit_code == 2 and "LMNet takes 5 + N" in res.output
+    assert res.exit_code == 2 and "LMNet (5 + N inputs" in res.output
     assert not (tmp_path / "o.pt").exists()
 
 
