@@ -13,7 +13,7 @@ from sgmos_tools.mapping.cloud_io import read_cloud
 from sgmos_tools.store import open_store
 
 N = 10
-ROOM = 16.0  # the room's walls lie within 10 m x 15 m x 3 m of the sensor's start (and it drives 3 m)
+ROOM = 16.0  # per axis: the walls lie within |x| < 10 m (+2.7 m driven), |y| < 15 m, z in (-1.7, 3) m
 
 
 @pytest.fixture(scope="module")
@@ -52,7 +52,7 @@ def test_the_store_holds_only_valid_points_and_empty_scans_as_empty(bad_run):
         pts = store.points(i)
         assert pts.shape[0] == store.num_points(i) == store.labels(i).shape[0]
         assert np.isfinite(pts).all()
-        assert (np.linalg.norm(pts[:, :3].astype(np.float64), axis=1) <= ROOM).all()
+        assert pts.shape[0] == 0 or np.abs(pts[:, :3]).max() < ROOM  # inside the room: nothing corrupt left
         assert not (pts[:, :3] == 0).all(axis=1).any()
     assert [store.num_points(i) for i in (2, 3, 4, 7)] == [0, 0, 0, 0]
     finite = np.isfinite(scans[5]).all(axis=1)
