@@ -95,6 +95,8 @@ def test_any_raw_scan_is_cleaned_before_projection_and_odometry(kind, tkind, see
     _assert_clean(scan)
     project(scan.points, SENSOR_OBJ)
     assert np.isfinite(_odometry().register(scan.points, scan.point_times)).all()
+    # register() guards on its own too: the raw scan and times as a source hands them (no preprocess before it)
+    assert np.isfinite(_odometry().register(pts, times)).all()
     count_outcome("library: clean raw scan" + (" (empty)" if scan.points.shape[0] == 0 else ""))
 
 
