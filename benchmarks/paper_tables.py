@@ -33,7 +33,7 @@ ORDERINGS = (  # the paper's claims, as (better row, worse row, what it shows)
 )
 SCAN_ROWS = tuple(f"scans-{n}" for n in range(3, 9))
 # the rows the orderings need first (a run cut short still answers them); the heavy many-scan rows last
-PRIORITY = ("sgmos", "rxyzi-range-residual", "rxyzi-features-concat", "rxyzi", "rxyzi-feature-residuals", "features")
+PRIORITY = ("sgmos", "rxyzi-range-residual", "rxyzi-features-concat", "noise-1", "rxyzi", "scans-3", "features")
 
 
 def sensor_for(rows: int, cols: int) -> Any:
@@ -94,7 +94,8 @@ def markdown(results: dict[str, Any], args: argparse.Namespace, seconds: float) 
         f"seed {args.val_seed} ({args.val_frames} scans), reported on held-out seed {args.test_seed} "
         f"({args.test_frames} scans, point-level moving IoU after the kNN vote). Semantic modules: "
         f"{args.semantic_epochs} epochs; no augmentation; batch {args.batch}. Wall time {seconds / 60:.0f} min on "
-        f"{args.threads} torch thread(s) of a shared 2-core CPU.",
+        f"{args.threads} torch thread(s) of a shared 2-core CPU; rows marked - were not reached within the "
+        f"{args.budget_minutes:.0f}-minute budget (rerun the script with a larger --budget-minutes to add them).",
         "",
         "| variant | paper row | MOS inputs | params (paper size) | paper IoU % (val) | ours: val % | ours: test % |",
         "|---|---|---|---|---|---|---|",
@@ -152,6 +153,9 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--noise-seeds", type=int, nargs="*", default=[1], help="retrain sgmos with these seeds")
     ap.add_argument("--only", nargs="*", help="rows to run (default: all)")
+    ap.add_argument(
+        "--budget-minutes", type=float, default=45, help="start no row after this much wall time (rows resume)"
+    )
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--device", default="cpu")
     args = ap.parse_args()
@@ -204,9 +208,12 @@ def main() -> None:
         semantic[arch] = ckpt
         print(f"semantic {arch}: pixel mIoU {results[f'_semantic_{arch}']['val_miou_pixel']}", flush=True)
 
-    names = sorted((name for name, *_ in PAPER_ROWS), key=lambda n: PRIORITY.index(n) if n in PRIORITY else 99)
-    jobs = [(name, name, args.seed) for name in names] + [(f"noise-{s}", "sgmos", s) for s in args.noise_seeds]
+    jobs = [(name, name, args.seed) for name, *_ in PAPER_ROWS] + [(f"noise-{s}", "sgmos", s) for s in args.noise_seeds]
+    jobs.sort(key=lambda j: PRIORITY.index(j[0]) if j[0] in PRIORITY else len(PRIORITY))
     for key, name, seed in jobs:
+        if time.perf_counter() - t0 > 60 * args.budget_minutes:
+            print(f"budget of {args.budget_minutes} min spent: {key} and later rows not run", flush=True)
+            break
         if args.only and name not in args.only and key not in args.only:
             continue
         if key in results:
