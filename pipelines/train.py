@@ -236,11 +236,12 @@ def train(
     )
     if resume is not None and composed:
         raise ConfigError("--resume continues the network of its state; drop --variant/--scans/--residuals")
-    donor = None
+    donor = donor_sensor = None
     if init is not None and composed:
         from sgmos_tools.training.demo import resolve_model
 
-        donor = load_checkpoint(resolve_model(init))[0].semantic
+        donor_model = load_checkpoint(resolve_model(init))[0]
+        donor, donor_sensor = donor_model.semantic, donor_model.sensor
     dist = world_from_env()
     dev = resolve_device(device, dist)
     init_process_group(dist, dev)
@@ -248,6 +249,8 @@ def train(
         train_stores = [open_store(s) for s in stores]
         val_store = open_store(val) if val is not None else None
         sens = _sensor_for(train_stores, sensor, data_stats)
+        if donor_sensor is not None and not data_stats:  # the semantic module expects its own normalisation
+            sens = sens.with_stats(tuple(donor_sensor.means), tuple(donor_sensor.stds))
         point_labels = resolve_labels(train_stores, labels, confidence=confidence, progress=progress)
         torch.manual_seed(seed)
         state = None

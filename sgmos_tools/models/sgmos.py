@@ -36,7 +36,8 @@ class SGMOS(nn.Module):
 
     Scan 0 of ``ranges`` is the current scan, scan k the k-th previous; rel_poses[:, k-1] = T_k^0 takes the points
     of scan k into the frame of scan 0; S is ``n_scans`` (the variant's loaded scans). By default (the paper's
-    final row) the MOS module sees [R0 normalised, F0, F1->0, ..., F(S-1)->0]; ``variant`` picks any other row.
+    final row) the MOS module sees [R0 normalised, F0, F1->0, ..., F(S-1)->0] over ``n_scans`` scans; ``variant``
+    picks any other row (its own number of scans then replaces ``n_scans``).
     The semantic module is frozen by default (no gradients, kept in eval mode); ``semantic`` / ``mos`` are None in
     variants without that module.
     """
