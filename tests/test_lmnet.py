@@ -1,6 +1,6 @@
 """LMNet as a first-class baseline: LiDAR-MOS's published weight layout (a SalsaNext state_dict with 5 + N inputs
 and 3 classes, DataParallel 'module.' keys) imports, segments and evaluates end to end; `train --variant lmnet`
-and other rows train, segment and evaluate by name."""
+and every variant trains, segments and evaluates by name."""
 
 from __future__ import annotations
 
@@ -16,6 +16,7 @@ from typer.testing import CliRunner
 
 from sgmos_tools.models.checkpoint import load_checkpoint
 from sgmos_tools.models.salsanext import SalsaNext
+from sgmos_tools.models.variants import VARIANTS
 from sgmos_tools.projection.residual import residual_stack
 from sgmos_tools.training.dataset import scan_inputs
 
@@ -146,3 +147,33 @@ def test_every_kth_scan_keeps_adjacent_previous_scans(store) -> None:
     assert [t for _, t in ds.items] == [0, 2, 4]
     sample = ds[1]  # scan 2: its previous scan is scan 1, not the previous sample (scan 0)
     assert torch.equal(sample["ranges"][1], torch.from_numpy(np.asarray(store.range_image(1))))
+
+
+@pytest.fixture(scope="module")
+def semantic_modules(store, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    from sgmos_tools.pipelines.train import train
+
+    root = tmp_path_factory.mktemp("semantic")
+    fast = {"epochs": 1, "width": 2, "batch": 2, "workers": 0, "device": "cpu", "augment": False}
+    train([store.root], root / "s.pt", stage="semantic", **fast)
+    train([store.root], root / "r.pt", stage="semantic", variant="ss-rangenet-mos-salsanext", **fast)
+    return {"salsanext": root / "s.pt", "rangenet": root / "r.pt"}
+
+
+@pytest.mark.parametrize("name", list(VARIANTS))
+def test_every_variant_trains_segments_and_evaluates_by_name(store, semantic_modules, tmp_path: Path, name: str):
+    from sgmos_tools.pipelines.evaluate import evaluate_predictions
+    from sgmos_tools.pipelines.segment import segment_store
+    from sgmos_tools.pipelines.train import train
+
+    v = VARIANTS[name]
+    init = semantic_modules[v.semantic] if v.needs_semantic else None
+    out = tmp_path / "c.pt"
+    fast = {"epochs": 1, "width": 2, "batch": 2, "workers": 0, "device": "cpu", "augment": False}
+    train([store.root], out, variant=name, init=init, stage="mos" if v.mos else "semantic", **fast)
+    model, _ = load_checkpoint(out)
+    assert model.variant == v
+    seg = segment_store(store, tmp_path / "p", model_path=out, device="cpu")
+    assert seg.scans == len(store) and seg.total_points == sum(store.num_points(t) for t in range(len(store)))
+    iou = evaluate_predictions(tmp_path / "p", store.root).overall.as_dict()["iou_moving"]
+    assert iou is not None and 0.0 <= iou <= 1.0
