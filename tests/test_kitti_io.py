@@ -78,3 +78,13 @@ def test_times_round_trip(tmp_path, kitti_seq):
     assert t.shape == (6,) and t[0] == 0.0
     kitti.write_times(tmp_path / "t.txt", t)
     np.testing.assert_allclose(kitti.read_times(tmp_path / "t.txt"), t, rtol=1e-9)
+
+
+def test_moving_label_range_is_the_one_labels_use():
+    """kitti's public LABEL_MOVING_MIN / MAX bound exactly the ids labels.is_moving_raw calls moving (251..259)."""
+    from sgmos_tools.io.kitti import LABEL_MOVING_MAX, LABEL_MOVING_MIN
+    from sgmos_tools.labels import is_moving_raw
+
+    ids = np.arange(240, 270, dtype=np.uint32)
+    np.testing.assert_array_equal(is_moving_raw(ids), (ids >= LABEL_MOVING_MIN) & (ids <= LABEL_MOVING_MAX))
+    assert is_moving_raw(ids).sum() == 9
