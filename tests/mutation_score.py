@@ -37,17 +37,18 @@ TESTS: dict[str, list[str]] = {
 }
 
 
-def mutants(path: Path) -> list:
+def mutants(path: Path, original: str) -> list:
     """Every mutant mutmut makes of one file (its RelativeMutationID)."""
     from mutmut import ALL, Context, list_mutations
 
-    return list_mutations(Context(mutation_id=ALL, filename=str(path)))
+    return list_mutations(Context(source=original, mutation_id=ALL, filename=str(path)))
 
 
-def mutated_source(path: Path, mid) -> str:
+def mutated_source(path: Path, original: str, mid) -> str:
+    """The original text with this one mutant (given the text: the file on disk may hold the previous mutant)."""
     from mutmut import Context, mutate
 
-    text, _ = mutate(Context(mutation_id=mid, filename=str(path)))
+    text, _ = mutate(Context(source=original, mutation_id=mid, filename=str(path)))
     return text
 
 
@@ -77,7 +78,7 @@ def score_module(root: Path, module: str, sample: int, seed: int, earlier: dict 
     killed mutants count as killed (the tests only grew), so before and after judge the very same mutants."""
     path = root / module
     original = path.read_text()
-    ids = mutants(path)
+    ids = mutants(path, original)
     picked = sorted(random.Random(seed).sample(range(len(ids)), min(sample, len(ids)))) if sample else range(len(ids))
     kept: list[dict] = []
     if earlier is not None:
@@ -90,7 +91,7 @@ def score_module(root: Path, module: str, sample: int, seed: int, earlier: dict 
     results = []
     try:
         for i in picked:
-            text = mutated_source(path, ids[i])
+            text = mutated_source(path, original, ids[i])
             path.write_text(text)
             status, secs = run_tests(root, TESTS[module], timeout=max(240.0, 10 * base_s))
             diff = [
