@@ -348,3 +348,11 @@ def test_third_party_organised_cloud_with_times_labels_ring_and_count() -> None:
     np.testing.assert_allclose(d.point_times, i * 1e-6, rtol=0, atol=1e-15)
     np.testing.assert_array_equal(d.ring, [0, 0, 0, 1, 1, 1])
     np.testing.assert_array_equal(d.labels, 252 + i)
+
+
+@pytest.mark.parametrize("axis", ["x", "y", "z"])
+def test_pack_marks_a_cloud_with_a_non_finite_coordinate_not_dense(axis: str) -> None:
+    c = cloud(n=5)
+    assert pack_cloud(c).is_dense
+    c[axis][2] = np.nan
+    assert not pack_cloud(c).is_dense

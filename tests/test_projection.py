@@ -124,3 +124,6 @@ def test_range_limits_exclude_points():
     s = Sensor("t", 16, 64, 10.0, -30.0, min_range=2.0, max_range=50.0)
     p = project(np.array([[1, 0, 0, 0], [60, 0, 0, 0], [10, 0, 0, 0]], dtype=np.float32), s)
     assert list(p.row[:2]) == [-1, -1] and p.row[2] >= 0
+    # the limits themselves (ranges exactly 2 and 50): the valid ranges are (min_range, max_range]
+    edge = project(np.array([[2, 0, 0, 0], [0, 50, 0, 0], [0, 0, -2.5, 0]], dtype=np.float32), s)
+    assert edge.row[0] == -1 and edge.row[1] >= 0 and edge.row[2] == 15

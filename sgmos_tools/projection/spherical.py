@@ -27,7 +27,7 @@ def make_spherical_pixel(
     """Return ``pixel(x, y, z, fov_up, fov_down, H, W, min_range, max_range) -> (r, row, col, valid)``.
 
     Angles in radians. ``row``/``col`` are floored and clamped to the image (as floats); ``valid`` is false for
-    NaN, Inf, zero-range points and points outside [min_range, max_range]; those must never win a pixel.
+    NaN, Inf, zero-range points and points outside (min_range, max_range]; those must never win a pixel.
     ``image_clip`` (default ``clip``) clamps row/col; the numba fast path passes identities for it and ``floor``
     to get the continuous (v, u) of this same formula (numba_fast.py).
     """
