@@ -9,6 +9,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from .beam_table import BeamTable
 from .errors import ConfigError, InputError
 
 # Per-channel (range, x, y, z, intensity) statistics of SemanticKITTI (method.md, section 2).
@@ -16,9 +17,17 @@ KITTI_MEANS = (12.12, 10.88, 0.23, -1.04, 0.21)
 KITTI_STDS = (12.32, 11.47, 6.91, 0.86, 0.16)
 
 
+PROJECTIONS = ("uniform", "beams")
+
+
 @dataclass(frozen=True)
 class Sensor:
-    """A spinning LiDAR as a range image: H rows over [fov_down, fov_up] degrees, W columns over 360 degrees."""
+    """A spinning LiDAR as a range image: H rows over [fov_down, fov_up] degrees, W columns over 360 degrees.
+
+    ``beams``, when given, is the sensor's beam table (per-beam elevation and azimuth offset, Ouster stagger);
+    ``projection`` picks the range image: 'uniform' (rows spread evenly over the field of view, the paper's
+    projection) or 'beams' (a row per beam, the column from the firing azimuth; needs ``beams``).
+    """
 
     name: str
     H: int
@@ -30,9 +39,18 @@ class Sensor:
     means: tuple[float, float, float, float, float] = KITTI_MEANS
     stds: tuple[float, float, float, float, float] = KITTI_STDS
     description: str = field(default="", compare=False)
+    beams: BeamTable | None = None
+    projection: str = "uniform"
 
     def __post_init__(self) -> None:
-        if self.H <= 0 or self.W <= 0 or self.H % 16 or self.W % 16:
+        if self.projection not in PROJECTIONS:
+            raise ConfigError(f"sensor {self.name!r}: projection must be one of {', '.join(PROJECTIONS)}")
+        if self.beams is not None and self.beams.beams != self.H:
+            raise ConfigError(f"sensor {self.name!r}: {self.beams.beams} beams in the table but H={self.H} rows")
+        if self.projection == "beams" and self.beams is None:
+            raise ConfigError(f"sensor {self.name!r}: projection 'beams' needs a beam table")
+        # a beam table fixes the rows (a Pandar40P has 40); the network checks its own size needs (sgmos.py)
+        if self.H <= 0 or self.W <= 0 or (self.H % 16 and self.beams is None) or self.W % 16:
             raise ConfigError(
                 f"sensor {self.name!r}: rows H={self.H} and columns W={self.W} must be positive multiples of 16"
             )
@@ -65,15 +83,32 @@ class Sensor:
     def with_resolution(self, H: int | None = None, W: int | None = None) -> Sensor:
         """The same sensor at another image size (e.g. 64 x 512 for quick work)."""
         H2, W2 = H or self.H, W or self.W
+        if self.beams is not None and H2 != self.H:
+            raise ConfigError(f"sensor {self.name!r} has a {self.H}-beam table: its rows cannot change")
+        if self.beams is not None and self.beams.staggered and W2 != self.W:
+            raise ConfigError(f"sensor {self.name!r}: its pixel shift is for {self.W} columns; columns cannot change")
         return replace(self, H=H2, W=W2, name=self.name if (H2, W2) == (self.H, self.W) else f"{self.name}@{H2}x{W2}")
+
+    def with_projection(self, projection: str) -> Sensor:
+        """The same sensor with the other range-image layout ('uniform' or 'beams')."""
+        if projection == self.projection:
+            return self
+        return replace(self, projection=projection, name=f"{self.name.split('~')[0]}~{projection}")
 
     def with_stats(self, means: tuple[float, ...], stds: tuple[float, ...]) -> Sensor:
         """The same sensor with its own normalisation statistics."""
         return replace(self, means=tuple(means), stds=tuple(stds))  # type: ignore[arg-type]
 
     def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-able keys; a sensor without beams keeps the keys (and digests) it always had."""
         d = asdict(self)
         d["means"], d["stds"] = list(self.means), list(self.stds)
+        if self.beams is None:
+            del d["beams"]
+        else:
+            d["beams"] = self.beams.to_dict()
+        if self.projection == "uniform":
+            del d["projection"]
         return d
 
     @classmethod
@@ -95,6 +130,10 @@ class Sensor:
             for k in ("means", "stds"):
                 if k in kw:
                     kw[k] = tuple(float(v) for v in kw[k])
+            if kw.get("beams") is not None:
+                if not isinstance(kw["beams"], dict):
+                    raise ConfigError("bad sensor definition: beams must be a table of keys")
+                kw["beams"] = BeamTable.from_dict(kw["beams"])
             return cls(**kw)
         except (TypeError, ValueError) as e:
             raise ConfigError(f"bad sensor definition: {e}") from None
@@ -131,6 +170,22 @@ PRESETS: dict[str, Sensor] = {
 }
 
 
+def _beam_presets() -> dict[str, Sensor]:
+    """The presets with published beam tables (beam_presets.py), projected by beams."""
+    from .beam_presets import published_tables
+
+    out = {}
+    for name, (table, W, max_range, description) in published_tables().items():
+        up, down = table.fov()
+        out[name] = Sensor(
+            name, table.beams, W, up, down, 0.0, max_range, description=description, beams=table, projection="beams"
+        )
+    return out
+
+
+PRESETS.update(_beam_presets())
+
+
 def get_sensor(name_or_path: str | Path | Sensor) -> Sensor:
     """A preset by name (hdl64, vlp16, ...), or a user sensor from a TOML, YAML or JSON file."""
     if isinstance(name_or_path, Sensor):
@@ -145,7 +200,7 @@ def get_sensor(name_or_path: str | Path | Sensor) -> Sensor:
 
 
 def load_sensor_file(path: Path) -> Sensor:
-    """Read a user-defined sensor: keys name, H, W, fov_up, fov_down, optional min/max_range, means, stds."""
+    """Read a user-defined sensor (keys name, H, W, fov_up, fov_down, ...) or an Ouster metadata JSON."""
     if not path.is_file():
         raise InputError(path, "sensor file not found")
     text = path.read_text()
@@ -160,6 +215,10 @@ def load_sensor_file(path: Path) -> Sensor:
             data = yaml.safe_load(text)
     except Exception as e:  # parser errors differ per format; all mean the same to the user
         raise InputError(path, f"cannot parse sensor file: {e}".splitlines()[0]) from None
+    from .io.ouster_meta import is_ouster_metadata, sensor_from_ouster
+
+    if is_ouster_metadata(data):
+        return sensor_from_ouster(data, path)
     if isinstance(data, dict) and "sensor" in data and isinstance(data["sensor"], dict):
         data = data["sensor"]
     if not isinstance(data, dict):

@@ -11,6 +11,7 @@ from typing import Any
 import torch
 from torch import nn
 
+from ..errors import ConfigError
 from ..labels import NUM_SEMANTIC
 from ..sensors import Sensor
 from .asa import asa
@@ -41,6 +42,8 @@ class SGMOS(nn.Module):
         super().__init__()
         if n_scans < 2:
             raise ValueError(f"SG-MOS needs at least 2 scans (the current and one previous), got {n_scans}")
+        if sensor.H % 16 or sensor.W % 16:
+            raise ConfigError(f"sensor {sensor.name!r}: the network needs rows and columns in multiples of 16")
         self.sensor = sensor
         self.n_scans = n_scans
         self.n_semantic = n_semantic
