@@ -58,6 +58,10 @@ def _check_sensor(store: SequenceStore, model: Any, model_path: Path) -> None:
         raise CheckpointError(
             model_path, f"network is for {m.H}x{m.W} range images, the store holds {s.H}x{s.W} ({s.name})"
         )
+    if s.projection != m.projection:
+        raise CheckpointError(
+            model_path, f"network is for {m.projection!r} range images, the store holds {s.projection!r} ({s.name})"
+        )
     if (s.fov_up, s.fov_down) != (m.fov_up, m.fov_down):
         raise CheckpointError(
             model_path,

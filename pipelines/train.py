@@ -81,11 +81,12 @@ def _sensor_for(stores: list[SequenceStore], sensor: str | None, data_stats: boo
 
     base = stores[0].sensor
     for s in stores[1:]:
-        if (s.sensor.H, s.sensor.W, s.sensor.fov_up, s.sensor.fov_down) != (
+        if (s.sensor.H, s.sensor.W, s.sensor.fov_up, s.sensor.fov_down, s.sensor.projection) != (
             base.H,
             base.W,
             base.fov_up,
             base.fov_down,
+            base.projection,
         ):
             raise ConfigError(f"store {s.root} has sensor {s.sensor.name}, {stores[0].root} has {base.name}")
     if sensor is not None:

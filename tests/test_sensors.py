@@ -13,8 +13,8 @@ def test_presets():
     hdl = get_sensor("hdl64")
     assert (hdl.H, hdl.W, hdl.fov_up, hdl.fov_down) == (64, 2048, 3.0, -25.0)
     assert {"hdl64", "vlp16", "vlp32", "os1-64", "os1-128"} <= set(PRESETS)
-    for s in PRESETS.values():
-        assert s.H % 16 == 0 and s.W % 16 == 0
+    for s in PRESETS.values():  # a beam table fixes the rows (Pandar40P: 40)
+        assert s.W % 16 == 0 and (s.H % 16 == 0 or s.beams is not None)
     with pytest.raises(AttributeError):
         hdl.H = 32  # frozen
 

@@ -7,12 +7,13 @@ majority (robust weights, a shrinking inlier band) fix that before the test runs
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
-from ..projection.spherical import numpy_pixel
+from ..projection.modes import pixel_function
 from ..sensors import Sensor
 
-_PIXEL = numpy_pixel()
 REFINE_BANDS = (2.0, 1.0, 1.0, 1.0, 0.5, 0.25)  # inlier band of each Gauss-Newton step, metres
 
 
@@ -53,10 +54,11 @@ def refine_pose(
     T0 = np.asarray(T, dtype=np.float64)
     Tc = T0.copy()
     inliers = 0
+    sized = sensor if (H, W) == (sensor.H, sensor.W) else sensor.with_resolution(H, W)
+    pixel = pixel_function(replace(sized, min_range=0.0))
     for band in bands:
         q = xyz @ Tc[:3, :3].T + Tc[:3, 3]
-        _, v, u, valid = _PIXEL(q[:, 0], q[:, 1], q[:, 2], sensor.fov_up_rad, sensor.fov_down_rad, H, W, 0.0,
-                                sensor.max_range)  # fmt: skip
+        _, v, u, valid = pixel(q[:, 0], q[:, 1], q[:, 2])
         v, u = v.astype(np.int64), u.astype(np.int64)
         ok = valid & (qrng[v, u] > 0)
         n = query_normals[v, u]

@@ -36,8 +36,8 @@ def _numbers(path: Path, value: Any, what: str, n: int | None = None) -> list[fl
     return out
 
 
-def sensor_from_ouster(data: dict[str, Any], path: Path, *, max_range: float = 120.0) -> Sensor:
-    """The Sensor (projection 'beams', destaggered) that an Ouster metadata document describes."""
+def sensor_from_ouster(data: dict[str, Any], path: Path, *, max_range: float = 300.0) -> Sensor:
+    """The Sensor (projection 'beams', destaggered) an Ouster metadata document describes (returns reach 300 m)."""
     beams = data.get("beam_intrinsics", data)
     fmt = data.get("lidar_data_format", data.get("data_format"))
     if not isinstance(beams, dict):

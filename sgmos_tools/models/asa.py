@@ -1,21 +1,19 @@
 """Adjacent scan association (ASA, method.md section 3) in torch, batched, on any device.
 
 The pixels of the previous range image are moved into the current frame by T_1^0, projected with the one
-projection formula (``sgmos_tools.projection.spherical.torch_pixel``) and their feature vectors scattered onto the
-current grid. When several source pixels land on one target pixel the one nearest the sensor wins (a min-reduce on
-range, then a winner mask; exact range ties go to the lowest source pixel index by a second min-reduce), so every
-target pixel receives at most one source and the result does not depend on scatter order: identical between runs
-and devices. Pixels that receive nothing are 0.
+projection formula of the sensor's mode (``sgmos_tools.projection.modes.pixel_function``) and their feature
+vectors scattered onto the current grid. When several source pixels land on one target pixel the one nearest
+the sensor wins (a min-reduce on range, then a winner mask; exact range ties go to the lowest source pixel index
+by a second min-reduce), so every target pixel receives at most one source and the result does not depend on
+scatter order: identical between runs and devices. Pixels that receive nothing are 0.
 """
 
 from __future__ import annotations
 
 import torch
 
-from ..projection.spherical import torch_pixel
+from ..projection.modes import pixel_function
 from ..sensors import Sensor
-
-_pixel = torch_pixel()
 
 
 def _transform(xyz: torch.Tensor, T: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -45,9 +43,7 @@ def asa_targets(
     n = H * W
     dev = xyz_prev.device
     x, y, z = _transform(xyz_prev.reshape(B, 3, n), T_prev_to_cur)
-    r, row, col, ok = _pixel(
-        x, y, z, sensor.fov_up_rad, sensor.fov_down_rad, H, W, float(sensor.min_range), float(sensor.max_range)
-    )
+    r, row, col, ok = pixel_function(sensor, "torch")(x, y, z)
     ok = ok & valid_prev.reshape(B, n).to(dev)
     # global target index over the batch, so one scatter handles every image
     offset = (torch.arange(B, device=dev, dtype=torch.long) * n)[:, None]

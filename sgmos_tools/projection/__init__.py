@@ -30,14 +30,16 @@ class Projection:
         return self.index >= 0
 
 
-def project(points: np.ndarray, sensor: Sensor) -> Projection:
-    """Project an (N, 4) float32 scan (x, y, z, intensity) into the sensor's range image (numba, CPU)."""
+def project(points: np.ndarray, sensor: Sensor, *, ring: np.ndarray | None = None) -> Projection:
+    """Project an (N, 4) float32 scan (x, y, z, intensity) into the sensor's range image (numba, CPU).
+
+    The sensor's ``projection`` picks the layout: 'uniform' (spherical.py) or 'beams' (beams.py, which takes
+    each point's row from ``ring`` when given, else from the nearest beam of the table).
+    """
     pts = np.asarray(points)
     if pts.ndim != 2 or pts.shape[1] < 4:
         raise InputError(None, f"points must have shape (N, 4), got {pts.shape}")
     pts = np.ascontiguousarray(pts[:, :4], dtype=np.float32)
-    from .numba_kernel import project_kernel
-
     H, W = sensor.H, sensor.W
     image = np.zeros((5, H, W), dtype=np.float32)
     image[0] = -1.0
@@ -45,6 +47,21 @@ def project(points: np.ndarray, sensor: Sensor) -> Projection:
     n = pts.shape[0]
     row = np.empty(n, dtype=np.int32)
     col = np.empty(n, dtype=np.int32)
+    if sensor.projection == "beams":
+        from .beams import table_args
+        from .numba_beams import project_beams_kernel
+
+        rings = np.full(n, -1.0) if ring is None else np.asarray(ring, dtype=np.float64).reshape(-1)
+        if rings.shape[0] != n:
+            raise InputError(None, f"{rings.shape[0]} ring values for {n} points")
+        rings = np.where(np.isfinite(rings), rings, -1.0)
+        project_beams_kernel(
+            pts, rings, table_args(sensor), H, W, float(sensor.min_range), float(sensor.max_range), image, index,
+            row, col,
+        )  # fmt: skip
+        return Projection(image, index, row, col)
+    from .numba_kernel import project_kernel
+
     project_kernel(
         pts,
         sensor.fov_up_rad,

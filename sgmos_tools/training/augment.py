@@ -12,10 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..projection.spherical import numpy_pixel
+from ..projection.modes import pixel_function
 from ..sensors import Sensor
-
-_pixel = numpy_pixel()
 
 FLIP_Y = np.diag([1.0, -1.0, 1.0, 1.0])
 
@@ -63,17 +61,7 @@ def reproject(xyz: np.ndarray, sensor: Sensor) -> np.ndarray:
     from a process whose OpenMP runtime cannot be used after a fork.
     """
     H, W = sensor.H, sensor.W
-    r, row, col, ok = _pixel(
-        xyz[:, 0],
-        xyz[:, 1],
-        xyz[:, 2],
-        sensor.fov_up_rad,
-        sensor.fov_down_rad,
-        H,
-        W,
-        float(sensor.min_range),
-        float(sensor.max_range),
-    )
+    r, row, col, ok = pixel_function(sensor)(xyz[:, 0], xyz[:, 1], xyz[:, 2])
     idx = np.flatnonzero(ok)
     flat = row[idx].astype(np.int64) * W + col[idx].astype(np.int64)
     order = np.lexsort((idx, r[idx], flat))  # by pixel, then nearest range, then point order
