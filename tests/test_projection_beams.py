@@ -79,7 +79,7 @@ def test_numba_numpy_torch_agree(name, kitti_seq):
     assert np.array_equal(np.where(ok, col, -1).astype(np.int32), proj.col)
     assert np.array_equal(tok.numpy(), ok)
     assert np.array_equal(trow.numpy()[ok], row[ok]) and np.array_equal(tcol.numpy()[ok], col[ok])
-    assert np.array_equal(tr.numpy()[ok], r[ok])
+    assert np.allclose(tr.numpy()[ok], r[ok], rtol=1e-12, atol=0)  # sqrt may differ in the last ulp
 
 
 def test_real_ouster_preprocess_destaggered_every_return_keeps_its_pixel(ouster_root, tmp_path):
