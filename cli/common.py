@@ -19,6 +19,15 @@ SensorOpt = Annotated[
         show_default=True,
     ),
 ]
+DataSensorOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--sensor",
+        help="Sensor preset (hdl64, hdl64-512, vlp16, vlp32, os1-64, os1-128, *-beams), a .toml/.yaml sensor file "
+        "or an Ouster metadata .json; default: the data's own (sim.json, an Ouster .json beside it; with --model "
+        "the checkpoint's), else hdl64.",
+    ),
+]
 OptionalSensorOpt = Annotated[
     str | None,
     typer.Option("--sensor", help="Sensor preset or .toml/.yaml file; default: the store's or checkpoint's sensor."),

@@ -8,12 +8,12 @@ from typing import Annotated
 import typer
 
 from .common import (
+    DataSensorOpt,
     ForceOpt,
     FramesOpt,
     PosesOpt,
     PosesTopicOpt,
     QuietOpt,
-    SensorOpt,
     SequenceOpt,
     TimeOpt,
     TopicOpt,
@@ -32,7 +32,7 @@ def preprocess(
     out: Annotated[
         Path, typer.Option("--out", "-o", help="Store folder to write (one sub-folder per sequence when several).")
     ],
-    sensor: SensorOpt = "hdl64",
+    sensor: DataSensorOpt = None,
     poses: PosesOpt = "auto",
     sequence: SequenceOpt = None,
     topic: TopicOpt = None,

@@ -9,6 +9,7 @@ from typing import Annotated
 import typer
 
 from .common import (
+    DataSensorOpt,
     DeviceOpt,
     ForceOpt,
     FramesOpt,
@@ -16,7 +17,6 @@ from .common import (
     PosesOpt,
     PosesTopicOpt,
     QuietOpt,
-    SensorOpt,
     SequenceOpt,
     TopicOpt,
     WorkersOpt,
@@ -36,7 +36,7 @@ def run(
     model: Annotated[
         Path | None, typer.Option("--model", help="SG-MOS checkpoint; without it the geometric method labels.")
     ] = None,
-    sensor: SensorOpt = "hdl64",
+    sensor: DataSensorOpt = None,
     poses: PosesOpt = "auto",
     sequence: SequenceOpt = None,
     topic: TopicOpt = None,

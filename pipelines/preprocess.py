@@ -217,7 +217,7 @@ def preprocess_input(
     input: str | Path,
     out: str | Path,
     *,
-    sensor: str | Sensor = "hdl64",
+    sensor: str | Sensor | None = None,
     poses: str = "auto",
     sequences: list[str] | None = None,
     topic: str | None = None,
@@ -228,11 +228,21 @@ def preprocess_input(
     force: bool = False,
     progress: Progress | None = None,
 ) -> list[PreprocessResult]:
-    """Preprocess every sequence an input path holds; several sequences go to ``out/<sequence>``."""
+    """Preprocess every sequence an input path holds; several sequences go to ``out/<sequence>``.
+
+    ``sensor`` None: the sensor the data declares (sim.json, an Ouster metadata JSON beside it), else hdl64; a
+    given sensor whose image differs from the declared one is refused unless ``force``.
+    """
+    from sgmos_tools.io.data_sensor import check_declared, data_sensor
     from sgmos_tools.io.detect import open_sources
     from sgmos_tools.sensors import get_sensor
 
-    sensor_obj = get_sensor(sensor)
+    declared = data_sensor(input)
+    if sensor is None:
+        sensor_obj = declared[0] if declared is not None else get_sensor("hdl64")
+    else:
+        sensor_obj = get_sensor(sensor)
+        check_declared(sensor_obj, declared, force)
     sources = open_sources(
         Path(input),
         sequences=sequences,

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
 
-from sgmos_tools.errors import ConfigError
+from sgmos_tools.errors import CheckpointError, ConfigError
 from sgmos_tools.io.detect import guess_kind
 from sgmos_tools.store import SequenceStore, open_store
 
@@ -96,6 +96,18 @@ def _timed(fn: Callable[[], R]) -> tuple[R, float]:
     return r, time.perf_counter() - t0
 
 
+def _checkpoint_sensor(model: Path) -> Any:
+    """The sensor a checkpoint was trained for (read with weights_only, as every checkpoint load)."""
+    from sgmos_tools.models.checkpoint import read_checkpoint
+    from sgmos_tools.sensors import Sensor
+
+    ckpt = read_checkpoint(model)
+    try:
+        return Sensor.from_dict(dict(ckpt["sensor"]))
+    except (ConfigError, TypeError, ValueError) as e:
+        raise CheckpointError(model, f"bad sensor in checkpoint: {e}") from None
+
+
 def _stores(
     input: Path, out: Path, preprocess_kw: dict[str, Any], force: bool, progress: Progress
 ) -> tuple[list[SequenceStore], float, list[str]]:
@@ -151,7 +163,7 @@ def run_all(
     out: str | Path,
     *,
     model: str | Path | None = None,
-    sensor: str = "hdl64",
+    sensor: str | None = None,
     poses: str = "auto",
     sequences: list[str] | None = None,
     topic: str | None = None,
@@ -173,6 +185,8 @@ def run_all(
         raise ConfigError("--voxel must be >= 0")
     t0 = time.perf_counter()
     input, out = Path(input), Path(out)
+    if sensor is None and model is not None:
+        sensor = _checkpoint_sensor(Path(model))  # preprocess at the network's size, not hdl64's
     pre_kw = dict(sensor=sensor, poses=poses, sequences=sequences, topic=topic, poses_topic=poses_topic)
     pre_kw |= dict(frames=frames, workers=workers)
     stores, pre_sec, warnings = _stores(input, out, pre_kw, force, progress)
