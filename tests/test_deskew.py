@@ -1,0 +1,68 @@
+"""Deskewing against an independent reference: the matrix exponential of the twist as a power series."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sgmos_tools.geometry.deskew import deskew, se3_exp, se3_log, twist_between
+
+
+def expm(M: np.ndarray) -> np.ndarray:
+    """sum M^k / k! (scaled and squared): a reference that shares nothing with the closed form."""
+    k = 6
+    A = M / 2**k
+    out, term = np.eye(4), np.eye(4)
+    for n in range(1, 25):
+        term = term @ A / n
+        out = out + term
+    for _ in range(k):
+        out = out @ out
+    return out
+
+
+def _twist_matrix(xi: np.ndarray) -> np.ndarray:
+    rho, w = xi[:3], xi[3:]
+    M = np.zeros((4, 4))
+    M[:3, :3] = [[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]]
+    M[:3, 3] = rho
+    return M
+
+
+@pytest.mark.parametrize("xi", [np.array([4.0, 0.3, 0.0, 0.02, -0.01, 0.6]), np.array([1e-3, 0, 0, 0, 0, 1e-9])])
+def test_exp_log_match_matrix_exponential(xi):
+    assert np.allclose(se3_exp(xi), expm(_twist_matrix(xi)), atol=1e-12)
+    assert np.allclose(se3_log(expm(_twist_matrix(xi))), xi, atol=1e-10)
+
+
+def test_deskew_recovers_the_scene_in_the_reference_frame():
+    """A static scene seen by a sensor moving at 4 m/s and turning 0.6 rad/s; 0.1 s scan, times around 0."""
+    rng = np.random.default_rng(0)
+    xi = np.array([4.0, 0.2, 0.05, 0.01, -0.02, 0.6])
+    scene = rng.uniform(-40, 40, (5000, 3))  # in the sensor frame at t = 0
+    t = rng.uniform(-0.05, 0.05, 5000)
+    seen = np.empty_like(scene)
+    for i in range(scene.shape[0]):  # p_t = exp(t xi)^-1 p_0
+        T = expm(_twist_matrix(xi) * t[i])
+        seen[i] = np.linalg.solve(T, np.append(scene[i], 1.0))[:3]
+    pts = np.concatenate([seen, np.full((5000, 1), 0.3)], axis=1)
+    skew = np.linalg.norm(seen - scene, axis=1).max()
+    assert skew > 0.15  # the skew is real: up to 0.2 m + rotation
+    out = deskew(pts, t, xi)
+    assert np.abs(out[:, :3] - scene).max() < 1e-9
+    assert np.all(out[:, 3] == 0.3)
+    # another reference instant: the frame at t = +0.05 s
+    ref = deskew(pts, t, xi, reference=0.05)
+    expect = np.array([np.linalg.solve(expm(_twist_matrix(xi) * 0.05), np.append(p, 1.0))[:3] for p in scene])
+    assert np.abs(ref[:, :3] - expect).max() < 1e-9
+
+
+def test_twist_between_poses_and_unusable_times():
+    xi = np.array([2.0, 0.0, 0.1, 0.0, 0.01, -0.3])
+    A = expm(_twist_matrix(np.array([1.0, 2.0, 0.0, 0.0, 0.0, 0.4])))
+    B = A @ expm(_twist_matrix(xi * 0.1))
+    assert np.allclose(twist_between(A, B, 0.1), xi, atol=1e-10)
+    pts = np.ones((3, 4), dtype=np.float32)
+    assert np.array_equal(deskew(pts, None, xi), pts)
+    out = deskew(pts, np.array([np.nan, np.inf, 0.0]), xi)
+    assert np.array_equal(out, pts)  # non-finite times: left in place, never an abort
