@@ -76,13 +76,16 @@ def preprocess_source(
     workers: int = 0,
     kitti_correction: bool | None = None,
     report_drift: bool = True,
+    deskew: str = "auto",
     progress: Progress | None = None,
 ) -> PreprocessResult:
     """Project every scan of ``source`` into a store at ``out``; poses by ``poses``.
 
     ``poses``: 'auto' (the dataset's when present, else KISS-ICP), 'kiss-icp', 'dataset', or a KITTI pose file
     (LiDAR frame). A second run with the same parameters resumes, skipping completed scans. With dataset poses,
-    KISS-ICP also runs to report its drift against them unless ``report_drift`` is false.
+    KISS-ICP also runs to report its drift against them unless ``report_drift`` is false. ``deskew`` 'auto':
+    scans with per-point times are deskewed into the frame of their stamp with the dataset / file poses (see
+    :func:`_deskew_plan`), 'off': never.
     """
     progress = progress or NullProgress()
     t0 = time.perf_counter()
@@ -100,8 +103,15 @@ def preprocess_source(
     if workers < 0:
         raise ConfigError("--workers must be 0 (all cores) or more")
 
+    if deskew not in {"auto", "off"}:
+        raise ConfigError("--deskew must be auto or off")
+    known_poses = dataset_poses if poses_source == "dataset" else file_poses
     points_ref = source.points_ref
+    # a referenced source (KITTI .bin files) has no per-point times; its points stay referenced, never deskewed
+    deskew_poses = known_poses if deskew == "auto" and points_ref is None else None
     params = {"source": source.describe(), "poses": poses_source}
+    if deskew != "auto":
+        params["deskew"] = deskew
     writer = StoreWriter(out, sensor=sensor, params=params, force=force, points_ref=points_ref)
 
     run_icp = poses_source == "kiss-icp" or (report_drift and dataset_poses is not None)
@@ -120,17 +130,27 @@ def preprocess_source(
     has_point_times = False
     warnings: list[str] = []
 
-    def project_and_write(scan: Scan) -> tuple[Scan, np.ndarray, bool]:
+    deskewed: list[str] = []  # names of the deskewed scans (appended from worker threads)
+
+    def project_and_write(item: tuple[Scan, np.ndarray | None]) -> tuple[Scan, np.ndarray, bool]:
         """Project and store one scan (runs on a worker thread; the numba kernel releases the GIL)."""
+        scan, twist = item
         n = scan.points.shape[0]
         if scan.labels is not None and scan.labels.shape[0] != n:
             raise InputError(source.path, f"scan {scan.name}: {scan.labels.shape[0]} labels for {n} points")
         if writer.is_done(scan.name):
             return scan, writer.range_image(scan.name), True
-        proj = project(scan.points, sensor)
+        points, raw = scan.points, None
+        if twist is not None:  # deskew (issue 10): every later stage reads the deskewed points
+            from sgmos_tools.geometry.deskew import deskew as deskew_points
+
+            points, raw = deskew_points(scan.points, scan.point_times, twist), scan.points
+            deskewed.append(scan.name)
+        proj = project(points, sensor)
         writer.write_scan(
             scan.name,
-            points=scan.points,
+            points=points,
+            raw_points=raw,
             image=proj.image,
             index=proj.index,
             row=proj.row,
@@ -144,7 +164,8 @@ def preprocess_source(
     with ThreadPoolExecutor(max_workers=threads) as pool, progress.task("preprocess", total=len(source)) as bar:
         # scans are read on this thread and projected ahead on the pool, a bounded number at a time; odometry and
         # the records consume them in order
-        for scan, image, done in _ordered(pool, project_and_write, iter(source), depth=2 * threads):
+        items = _deskew_plan(iter(source), deskew_poses)
+        for scan, image, done in _ordered(pool, project_and_write, items, depth=2 * threads):
             skipped += done
             has_point_times |= scan.point_times is not None
             stats.add(image)
@@ -176,6 +197,9 @@ def preprocess_source(
         drift_report["kiss_icp"]["kitti_correction"] = bool(kitti_correction)
         if odom_plain is not None:
             drift_report["kiss_icp_uncorrected"] = drift(np.asarray(odom_plain.poses), dataset_poses).as_dict()
+    extra: dict[str, Any] = {"drift": drift_report} if drift_report else {}
+    if deskew_poses is not None:
+        extra["deskew"] = {"method": f"constant twist from {poses_source} poses", "scans": len(deskewed)}
     store = writer.finalize(
         records,
         poses=final_poses,
@@ -184,7 +208,7 @@ def preprocess_source(
         has_labels=source.has_labels,
         has_point_times=has_point_times,
         stats=stats.result(),
-        extra={"drift": drift_report} if drift_report else None,
+        extra=extra or None,
     )
     return PreprocessResult(
         store,
@@ -196,6 +220,28 @@ def preprocess_source(
         drift_report,
         warnings,
     )
+
+
+def _deskew_plan(scans: Iterator[Scan], poses: np.ndarray | None) -> Iterator[tuple[Scan, np.ndarray | None]]:
+    """Each scan with the twist to deskew it by (None: leave it), from the poses known before projection.
+
+    Scan k moves as from pose k-1 to pose k over their stamps' interval (constant velocity, as KISS-ICP assumes);
+    scan 0 uses poses 0 and 1 over its own time span. Scans without per-point times are left as they are.
+    """
+    from sgmos_tools.geometry.deskew import twist_between
+
+    prev: Scan | None = None
+    for k, scan in enumerate(scans):
+        twist = None
+        t = scan.point_times
+        if poses is not None and t is not None and t.size and len(poses) > 1 and np.isfinite(t).any():
+            if k > 0 and prev is not None and scan.stamp > prev.stamp:
+                twist = twist_between(poses[k - 1], poses[k], scan.stamp - prev.stamp)
+            elif k == 0:
+                span = float(np.nanmax(t) - np.nanmin(t))
+                twist = twist_between(poses[0], poses[1], span) if span > 1e-4 else None
+        prev = scan
+        yield scan, twist
 
 
 def _ordered(pool: ThreadPoolExecutor, fn: Any, items: Iterator[Any], depth: int) -> Iterator[Any]:

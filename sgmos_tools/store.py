@@ -8,6 +8,7 @@ Layout (format version 1)::
     STORE/pixels/NNNNNN.npy      (2, N) int16 row and column of every point (-1: invalid point)
     STORE/points/NNNNNN.bin      raw points (KITTI .bin layout), unless the manifest references KITTI files
     STORE/point_times/NNNNNN.npy per-point time in seconds relative to the scan stamp (when the source has it)
+    STORE/raw_points/NNNNNN.bin  the points before deskewing, when preprocess deskewed them (points/ is deskewed)
     STORE/labels/NNNNNN.label    ground truth (SemanticKITTI raw uint32), when the source has it
     STORE/poses.npy, poses.txt   (N, 4, 4) LiDAR-frame poses, and the same in KITTI text form
     STORE/times.npy              (N,) scan times in seconds
@@ -134,7 +135,7 @@ class SequenceStore:
         return rc[0], rc[1]
 
     def points(self, i: int) -> np.ndarray:
-        """(N, 4) float32 raw points in the scan's original order."""
+        """(N, 4) float32 points in the scan's original order (deskewed when the manifest says so)."""
         pts = read_bin(self._points_dir / f"{self.names[i]}.bin")
         if pts.shape[0] != self._npoints[i]:
             raise StoreError(
@@ -142,6 +143,11 @@ class SequenceStore:
                 f"has {pts.shape[0]} points, the store recorded {self._npoints[i]}",
             )
         return pts
+
+    def raw_points(self, i: int) -> np.ndarray:
+        """(N, 4) float32 points as the sensor reported them (before deskewing; ``points`` when not deskewed)."""
+        path = self.root / "raw_points" / f"{self.names[i]}.bin"
+        return read_bin(path) if path.is_file() else self.points(i)
 
     def point_times(self, i: int) -> np.ndarray | None:
         if not self.has_point_times:
@@ -215,7 +221,7 @@ class StoreWriter:
         self._write_manifest({"complete": False})
 
     def _wipe(self) -> None:
-        for sub in ("range", "index", "pixels", "points", "labels", "point_times", "predictions"):
+        for sub in ("range", "index", "pixels", "points", "raw_points", "labels", "point_times", "predictions"):
             shutil.rmtree(self.root / sub, ignore_errors=True)
         for f in ("poses.npy", "poses.txt", "times.npy", MANIFEST):
             (self.root / f).unlink(missing_ok=True)
@@ -254,10 +260,16 @@ class StoreWriter:
         col: np.ndarray,
         labels: np.ndarray | None = None,
         point_times: np.ndarray | None = None,
+        raw_points: np.ndarray | None = None,
     ) -> None:
-        """Write one scan's files; the range image goes last so its presence marks completion."""
+        """Write one scan's files; the range image goes last so its presence marks completion.
+
+        ``raw_points``: the points as the sensor reported them when ``points`` were deskewed (kept apart).
+        """
         if self.points_ref is None:
             write_bin(self.root / "points" / f"{name}.bin", points)
+        if raw_points is not None:
+            write_bin(self.root / "raw_points" / f"{name}.bin", raw_points)
         if labels is not None:
             write_label(self.root / "labels" / f"{name}.label", labels)
         if point_times is not None:

@@ -66,3 +66,66 @@ def test_twist_between_poses_and_unusable_times():
     assert np.array_equal(deskew(pts, None, xi), pts)
     out = deskew(pts, np.array([np.nan, np.inf, 0.0]), xi)
     assert np.array_equal(out, pts)  # non-finite times: left in place, never an abort
+
+
+class _MovingSource:
+    """A scan source double: a static scene seen while moving at constant twist, with per-point times."""
+
+    kind = "test"
+    has_labels = False
+    points_ref = None
+
+    def __init__(self, path, xi, n_scans=3, period=0.1):
+        rng = np.random.default_rng(1)
+        self.path = path
+        self.xi, self.period, self.n = xi, period, n_scans
+        self.world = np.concatenate([rng.uniform(-30, 30, (3000, 3)), np.ones((3000, 1))], axis=1)  # frame of scan 0
+        self.poses = np.stack([expm(_twist_matrix(xi) * k * period) for k in range(n_scans)])
+
+    def __len__(self):
+        return self.n
+
+    def truth(self, k):
+        """Scene points in the sensor frame at scan k's stamp."""
+        return (np.linalg.inv(self.poses[k]) @ self.world.T).T[:, :3]
+
+    def __iter__(self):
+        from sgmos_tools.io.source import Scan
+
+        rng = np.random.default_rng(2)
+        for k in range(self.n):
+            t = rng.uniform(-0.5, 0.5, self.world.shape[0]) * self.period
+            pts = np.empty((t.size, 4), dtype=np.float32)
+            for i in range(t.size):  # the frame at stamp + t sees p_t = exp(t xi)^-1 p_stamp
+                pts[i, :3] = np.linalg.solve(expm(_twist_matrix(self.xi) * t[i]), np.append(self.truth(k)[i], 1))[:3]
+            pts[:, 3] = 0.5
+            yield Scan(f"{k:06d}", pts, k * self.period, point_times=t)
+
+    def dataset_poses(self):
+        return self.poses
+
+    def describe(self):
+        return {"kind": "test"}
+
+
+def test_preprocess_deskews_with_dataset_poses_and_keeps_raw_points(tmp_path):
+    from sgmos_tools.pipelines.preprocess import preprocess_source
+
+    from sgmos_tools.sensors import get_sensor
+
+    xi = np.array([4.0, 0.1, 0.0, 0.0, 0.0, 0.5])  # 4 m/s forward, turning 0.5 rad/s
+    src = _MovingSource(tmp_path / "src", xi)
+    sensor = get_sensor("vlp32c-beams")
+    res = preprocess_source(src, tmp_path / "store", sensor, poses="dataset", report_drift=False, workers=1)
+    store = res.store
+    assert store.manifest["deskew"]["scans"] == 3
+    raw = list(src)
+    for k in range(3):
+        got = store.points(k)[:, :3].astype(np.float64)
+        err = np.linalg.norm(got - src.truth(k), axis=1)
+        before = np.linalg.norm(raw[k].points[:, :3] - src.truth(k), axis=1)
+        assert before.max() > 0.1 and err.max() < 2e-3  # float32 storage; poses are the exact motion
+        assert np.array_equal(store.raw_points(k), raw[k].points)
+    off = preprocess_source(src, tmp_path / "off", sensor, poses="dataset", report_drift=False, deskew="off")
+    assert "deskew" not in off.store.manifest
+    assert np.array_equal(off.store.points(1), raw[1].points)

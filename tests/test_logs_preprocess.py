@@ -40,8 +40,9 @@ def test_preprocess_log_into_a_store(tmp_path: Path, name: str) -> None:
     store = res.store
     assert len(store) == 4 and store.has_labels and store.has_point_times
     assert res.poses_source == "dataset"
+    assert store.manifest["deskew"]["scans"] == 4  # per-point times + log poses: deskewed, raw points kept
     for i, s in enumerate(scans):
-        np.testing.assert_array_equal(store.points(i), s.points)
+        np.testing.assert_array_equal(store.raw_points(i), s.points)
         np.testing.assert_array_equal(store.labels(i), s.labels)
         np.testing.assert_allclose(store.point_times(i), s.point_times, atol=1e-7)
         assert store.range_image(i).shape == (5, 16, 1024)
