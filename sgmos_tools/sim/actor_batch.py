@@ -18,6 +18,7 @@ class ActorBatch:
     def __init__(self, actors: list[Actor], rate: float) -> None:
         self.actors = actors
         self.rate = rate
+        self.yaw_margin = 0.0  # radians added to each actor's column span (beam azimuth offsets)
         shapes = [a.shape for a in actors]
         nv = np.array([s.vertices.shape[0] for s in shapes], dtype=np.int64)
         nt = np.array([s.n_triangles for s in shapes], dtype=np.int64)
@@ -96,7 +97,7 @@ class ActorBatch:
         else:
             for k in np.nonzero(d <= reach)[0]:
                 yaw = np.arctan2(rel[k, 1], rel[k, 0])
-                half = np.arcsin(min(1.0, r[k] / d[k])) + 0.02
+                half = np.arcsin(min(1.0, r[k] / d[k])) + 0.02 + self.yaw_margin
                 c0 = int(np.floor(0.5 * (1.0 - (yaw + half) / np.pi) * W)) - 1
                 c1 = int(np.ceil(0.5 * (1.0 - (yaw - half) / np.pi) * W)) + 1
                 near, far = d[k] - r[k], d[k] + r[k]

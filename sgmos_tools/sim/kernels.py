@@ -8,27 +8,48 @@ import numpy as np
 
 
 @numba.njit(cache=True)
-def make_rays(local: np.ndarray, R: np.ndarray, origin: np.ndarray, out: np.ndarray) -> None:
-    """out[k] = (origin, R @ local[k]) as float32 rays for Open3D."""
+def make_rays(
+    local: np.ndarray, R: np.ndarray, origin: np.ndarray, out: np.ndarray, local_origin: np.ndarray | None = None
+) -> None:
+    """out[k] = (origin + R @ local_origin[k], R @ local[k]) as float32 rays for Open3D (beam origins optional)."""
     for k in range(local.shape[0]):
         x, y, z = local[k, 0], local[k, 1], local[k, 2]
-        out[k, 0] = origin[0]
-        out[k, 1] = origin[1]
-        out[k, 2] = origin[2]
+        ox, oy, oz = origin[0], origin[1], origin[2]
+        if local_origin is not None:
+            a, b, c = local_origin[k, 0], local_origin[k, 1], local_origin[k, 2]
+            ox += R[0, 0] * a + R[0, 1] * b + R[0, 2] * c
+            oy += R[1, 0] * a + R[1, 1] * b + R[1, 2] * c
+            oz += R[2, 0] * a + R[2, 1] * b + R[2, 2] * c
+        out[k, 0] = ox
+        out[k, 1] = oy
+        out[k, 2] = oz
         out[k, 3] = R[0, 0] * x + R[0, 1] * y + R[0, 2] * z
         out[k, 4] = R[1, 0] * x + R[1, 1] * y + R[1, 2] * z
         out[k, 5] = R[2, 0] * x + R[2, 1] * y + R[2, 2] * z
 
 
 @numba.njit(cache=True)
-def make_rays_sweep(local: np.ndarray, Rs: np.ndarray, origins: np.ndarray, H: int, out: np.ndarray) -> None:
+def make_rays_sweep(
+    local: np.ndarray,
+    Rs: np.ndarray,
+    origins: np.ndarray,
+    H: int,
+    out: np.ndarray,
+    local_origin: np.ndarray | None = None,
+) -> None:
     """Like :func:`make_rays` with one pose per column (rays in column-major order, H per column)."""
     for k in range(local.shape[0]):
         c = k // H
         x, y, z = local[k, 0], local[k, 1], local[k, 2]
-        out[k, 0] = origins[c, 0]
-        out[k, 1] = origins[c, 1]
-        out[k, 2] = origins[c, 2]
+        ox, oy, oz = origins[c, 0], origins[c, 1], origins[c, 2]
+        if local_origin is not None:
+            a, b, d = local_origin[k, 0], local_origin[k, 1], local_origin[k, 2]
+            ox += Rs[c, 0, 0] * a + Rs[c, 0, 1] * b + Rs[c, 0, 2] * d
+            oy += Rs[c, 1, 0] * a + Rs[c, 1, 1] * b + Rs[c, 1, 2] * d
+            oz += Rs[c, 2, 0] * a + Rs[c, 2, 1] * b + Rs[c, 2, 2] * d
+        out[k, 0] = ox
+        out[k, 1] = oy
+        out[k, 2] = oz
         out[k, 3] = Rs[c, 0, 0] * x + Rs[c, 0, 1] * y + Rs[c, 0, 2] * z
         out[k, 4] = Rs[c, 1, 0] * x + Rs[c, 1, 1] * y + Rs[c, 1, 2] * z
         out[k, 5] = Rs[c, 2, 0] * x + Rs[c, 2, 1] * y + Rs[c, 2, 2] * z
@@ -71,12 +92,14 @@ def sensor_model(
     params: np.ndarray,
     points: np.ndarray,
     ray_out: np.ndarray,
+    local_origin: np.ndarray | None = None,
 ) -> int:
     """Hits -> points: range noise, intensity from albedo and incidence, dropouts, range limits.
 
     params: range_std, dropout, dark_dropout, dark, far_dropout, intensity_std, max_range, min_range. Random
     numbers come from ``key`` (one per scan) and the ray index, so they do not depend on which rays hit.
-    Writes kept points (sensor frame) and their ray indices; returns how many were kept.
+    Writes kept points (sensor frame; ``local_origin[k] + r * local[k]``) and their ray indices; returns how many
+    were kept.
     """
     range_std, dropout, dark_dropout, dark = params[0], params[1], params[2], params[3]
     far_dropout, intensity_std, max_range, min_range = params[4], params[5], params[6], params[7]
@@ -101,6 +124,10 @@ def sensor_model(
         points[n, 0] = local[k, 0] * r
         points[n, 1] = local[k, 1] * r
         points[n, 2] = local[k, 2] * r
+        if local_origin is not None:  # a beam origin off the sensor origin (Ouster): range counts from it
+            points[n, 0] += local_origin[k, 0]
+            points[n, 1] += local_origin[k, 1]
+            points[n, 2] += local_origin[k, 2]
         points[n, 3] = inten
         ray_out[n] = k
         n += 1

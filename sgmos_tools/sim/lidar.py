@@ -1,8 +1,11 @@
 """The simulated spinning LiDAR: Open3D ray casting of the scene at the sensor's beam pattern, with noise.
 
-Beams are spread evenly over the sensor's vertical field of view and columns over 360 degrees, one ray through
-the centre of every range-image pixel of the project's spherical projection, so `project()` fills the image
-densely. Points come in firing order (column by column, each column top beam first) in the sensor frame.
+Firing 'sensor' (the default for a sensor with a beam table): column m fires at yaw pi (1 - 2 m / W), each beam
+at its table elevation and its azimuth offset, from its beam origin (Ouster), at its own time (rolling shutter
+by default: each column cast from the pose at its firing instant, actors moving within the sweep). Firing 'grid'
+(the default for the uniform presets, which publish no table; kept for exactness tests): one ray through the
+centre of every range-image pixel of the project's spherical projection, so `project()` fills the image by
+construction. Points come in firing order (column by column, each column top beam first) in the sensor frame.
 """
 
 from __future__ import annotations
@@ -11,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import ConfigError
 from ..geometry import invert
 from ..sensors import Sensor, get_sensor
 from .actor_batch import ActorBatch
@@ -61,8 +65,31 @@ class Frame:
     hit_range: np.ndarray
 
 
+FIRINGS = ("auto", "sensor", "grid")
+
+
+def fired_rays(sensor: Sensor) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """From the beam table, in firing order (column-major, rows top-down): (W * H, 3) unit directions,
+    (W * H, 3) beam origins, (W * H,) the firing column's fraction of the sweep and each beam's time offset (s)."""
+    t = sensor.beams
+    if t is None:
+        raise ValueError(f"sensor {sensor.name!r} has no beam table to fire")
+    H, W = sensor.H, sensor.W
+    psi = np.pi * (1.0 - 2.0 * np.arange(W) / W)  # firing yaw of column m: beams.py's column convention
+    el = np.radians(np.asarray(t.elevation))
+    az = np.radians(np.asarray(t.azimuth or (0.0,) * H))
+    yaw = psi[:, None] + az[None, :]
+    ce = np.cos(el)[None, :]
+    d = np.stack([np.cos(yaw) * ce, np.sin(yaw) * ce, np.broadcast_to(np.sin(el), (W, H))], axis=-1)
+    n = t.beam_origin_m
+    o = np.stack([np.broadcast_to(n * np.cos(psi)[:, None], (W, H)), np.broadcast_to(n * np.sin(psi)[:, None], (W, H)),
+                  np.full((W, H), t.lidar_z_m)], axis=-1)  # fmt: skip
+    offs = np.asarray(t.time_offset_s or (0.0,) * H)
+    return d.reshape(W * H, 3), o.reshape(W * H, 3), np.repeat(np.arange(W) / W, H), np.tile(offs, W)
+
+
 def beam_directions(sensor: Sensor) -> np.ndarray:
-    """(W * H, 3) unit ray directions in firing order (column-major), through the pixel centres."""
+    """(W * H, 3) unit ray directions in firing order (column-major), through the pixel centres (grid firing)."""
     H, W = sensor.H, sensor.W
     pitch = np.radians(sensor.fov_up - (np.arange(H) + 0.5) * sensor.fov / H)
     yaw = np.pi * (1.0 - 2.0 * (np.arange(W) + 0.5) / W)
@@ -87,7 +114,8 @@ class Simulator:
     """Renders scans of a :class:`Scene` as seen by ``sensor`` at ``rate`` Hz.
 
     ``sweep_motion``: cast every column from the pose at its own firing time (and actors per 1/32 of the sweep),
-    giving per-point times for deskewing tests; off by default (every ray from the pose at the scan stamp).
+    giving per-point times; None: on when firing the sensor's table (rolling shutter), off for grid firing.
+    ``firing``: 'sensor' (the beam table), 'grid' (pixel centres), 'auto' (the table when the sensor has one).
     """
 
     def __init__(
@@ -97,21 +125,40 @@ class Simulator:
         *,
         rate: float = 10.0,
         noise: Noise | None = None,
-        sweep_motion: bool = False,
+        sweep_motion: bool | None = None,
         slices: int = 32,
+        firing: str = "auto",
     ) -> None:
         self.scene = scene
         self.sensor = get_sensor(sensor)
         self.rate = float(rate)
         self.noise = Noise() if noise is None else noise
-        self.sweep_motion = sweep_motion
+        if firing not in FIRINGS:
+            raise ConfigError(f"firing must be one of {', '.join(FIRINGS)}")
+        if firing == "auto":
+            firing = "sensor" if self.sensor.beams is not None else "grid"
+        self.firing = firing
+        self.sweep_motion = (firing == "sensor") if sweep_motion is None else bool(sweep_motion)
         self.slices = slices if sensor_columns_divisible(self.sensor.W, slices) else 1
-        self.directions = beam_directions(self.sensor)
-        self._pitch = np.arcsin(self.directions[: self.sensor.H, 2])  # beam elevations, top beam first
+        self._origins: np.ndarray | None = None
+        if firing == "sensor":
+            self.directions, origins, self._fire_frac, self._fire_offset = fired_rays(self.sensor)
+            self._origins = np.ascontiguousarray(origins) if np.any(origins) else None
+            self._pitch = np.radians(np.asarray(self.sensor.beams.elevation))  # type: ignore[union-attr]
+            self._col_offset = 0.0  # column m fires at m / W of the sweep
+        else:
+            self.directions = beam_directions(self.sensor)
+            self._fire_frac = self._fire_offset = None
+            self._pitch = np.arcsin(self.directions[: self.sensor.H, 2])  # beam elevations, top beam first
+            self._col_offset = 0.5  # pixel centres
+        self._yaw_margin = float(np.radians(np.abs(self.sensor.beams.azimuth).max())) if (
+            firing == "sensor" and self.sensor.beams.azimuth) else 0.0  # type: ignore[union-attr]  # fmt: skip
         self._static = _raycasting_scene(scene.static)
         self._static_labels = (scene.static.instance.astype(np.uint32) << 16) | scene.static.semantic
         self._origin_inv = invert(scene.ego_pose(0.0))
         self._actors = ActorBatch(scene.actors, self.rate)
+        # culling margin: the beams' azimuth offsets and the half-pixel shift of sensor firing (none for grid)
+        self._actors.yaw_margin = self._yaw_margin + (np.pi / self.sensor.W if firing == "sensor" else 0.0)
         self._actor_triangles = np.ascontiguousarray(self._actors.triangles, dtype=np.uint32)
         # culling radius: actors farther than this from the sensor cannot be hit
         self._reach = self.sensor.max_range + max((a.radius for a in scene.actors), default=0.0) + 1.0
@@ -180,15 +227,16 @@ class Simulator:
         rays = np.empty((local.shape[0], 6), dtype=np.float32)
         world = self.scene.ego_pose(stamp)
         if not self.sweep_motion:
-            make_rays(local, world[:3, :3], world[:3, 3], rays)
+            make_rays(local, world[:3, :3], world[:3, 3], rays, self._origins)
             hits = self._cast_static(rays)
             self._cast_actors(rays, hits, stamp, world, 0, i)
             ray_time = None
         else:
             period = 1.0 / self.rate
-            col_time = ((np.arange(W) + 0.5) / W - 0.5) * period
+            col_time = ((np.arange(W) + self._col_offset) / W - 0.5) * period
             Ts = self.scene.ego_pose(stamp + col_time)  # (W, 4, 4)
-            make_rays_sweep(local, np.ascontiguousarray(Ts[:, :3, :3]), np.ascontiguousarray(Ts[:, :3, 3]), H, rays)
+            Rs, ts = np.ascontiguousarray(Ts[:, :3, :3]), np.ascontiguousarray(Ts[:, :3, 3])
+            make_rays_sweep(local, Rs, ts, H, rays, self._origins)
             hits = self._cast_static(rays)
             per = W // self.slices
             t_mid = stamp + col_time.reshape(self.slices, per).mean(axis=1)
@@ -199,6 +247,8 @@ class Simulator:
                 state = (xy[:, k], heading[:, k])
                 self._cast_actors(rays[rs], part, float(t_mid[k]), Ts[k * per + per // 2], k * per, None, state)
             ray_time = np.repeat(col_time, H)
+            if self._fire_offset is not None:
+                ray_time = ray_time + self._fire_offset  # each beam's own instant within its column's firing
         return self._finish(i, stamp, world, *hits, rays, ray_time)
 
     def _finish(self, i, stamp, world, t_hit, labels, albedo, normal, rays, ray_time) -> Frame:
@@ -211,7 +261,7 @@ class Simulator:
         )  # fmt: skip
         points = np.empty((n_rays, 4), dtype=np.float32)
         ray = np.empty(n_rays, dtype=np.int64)
-        n = sensor_model(t_hit, normal, rays, albedo, key, self.directions, params, points, ray)
+        n = sensor_model(t_hit, normal, rays, albedo, key, self.directions, params, points, ray, self._origins)
         ray = ray[:n]
         return Frame(
             points=points[:n],
