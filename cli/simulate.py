@@ -20,8 +20,16 @@ def simulate(
     rate: Annotated[float, typer.Option(help="Scans per second.")] = 10.0,
     noise: Annotated[bool, typer.Option("--noise/--no-noise", help="Range noise, dropouts, intensity noise.")] = True,
     sweep_motion: Annotated[
+        bool | None,
+        typer.Option(
+            "--sweep-motion/--no-sweep-motion",
+            help="Cast each column from the pose at its firing time (per-point times); default: on for sensors "
+            "with a beam table (*-beams, Ouster .json), off for the uniform presets.",
+        ),
+    ] = None,
+    grid: Annotated[
         bool,
-        typer.Option("--sweep-motion", help="Cast each column from the pose at its firing time (per-point times)."),
+        typer.Option("--grid", help="Fire one ray through each range-image pixel centre (exactness tests only)."),
     ] = False,
     force: ForceOpt = False,
     quiet: QuietOpt = False,
@@ -50,6 +58,7 @@ def simulate(
         rate=rate,
         noise=noise,
         sweep_motion=sweep_motion,
+        firing="grid" if grid else "auto",
         force=force,
         progress=RichProgress(console, disable=quiet),
     )

@@ -38,7 +38,8 @@ def simulate(
     fmt: str = "kitti",
     rate: float = 10.0,
     noise: bool | Noise = True,
-    sweep_motion: bool = False,
+    sweep_motion: bool | None = None,
+    firing: str = "auto",
     force: bool = False,
     progress: Progress | None = None,
 ) -> SimulateResult:
@@ -59,6 +60,7 @@ def simulate(
             rate=rate,
             noise=noise,
             sweep_motion=sweep_motion,
+            firing=firing,
             force=force,
             on_frame=lambda _i: bar.advance(),
         )

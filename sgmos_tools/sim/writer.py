@@ -59,6 +59,7 @@ def sim_params(sim: Simulator, frames: int) -> dict[str, Any]:
         "sensor": sim.sensor.to_dict(),
         "noise": asdict(sim.noise),
         "sweep_motion": sim.sweep_motion,
+        **({"firing": sim.firing} if sim.firing != "grid" else {}),  # grid sims keep their old parameters
     }
 
 
@@ -134,7 +135,8 @@ def write_sequence(
     fmt: str = "kitti",
     rate: float = 10.0,
     noise: bool | Noise = True,
-    sweep_motion: bool = False,
+    sweep_motion: bool | None = None,
+    firing: str = "auto",
     force: bool = False,
     on_frame: Callable[[int], None] | None = None,
 ) -> dict[str, Any]:
@@ -147,7 +149,7 @@ def write_sequence(
     out = Path(out)
     scene = build_scene(seed, duration=frames / rate)
     noise_model = noise if isinstance(noise, Noise) else (Noise() if noise else Noise.off())
-    sim = Simulator(scene, sensor, rate=rate, noise=noise_model, sweep_motion=sweep_motion)
+    sim = Simulator(scene, sensor, rate=rate, noise=noise_model, sweep_motion=sweep_motion, firing=firing)
     kitti = KittiSequenceWriter(out, sim, frames, force=force) if fmt in {"kitti", "both"} else None
     mcap_path = out / "sim.mcap" if fmt in {"mcap", "both"} else None
     total_points, skipped = 0, 0
