@@ -96,6 +96,15 @@ def _timed(fn: Callable[[], R]) -> tuple[R, float]:
     return r, time.perf_counter() - t0
 
 
+def _uniform_for_geometric(input: Path, sensor: Any) -> Any:
+    """The geometric method reads uniform range images: a beam-mode sensor (given or declared) is used uniform."""
+    from sgmos_tools.io.data_sensor import data_sensor
+    from sgmos_tools.sensors import get_sensor
+
+    chosen = get_sensor(sensor) if sensor is not None else (data_sensor(input) or (None,))[0]
+    return chosen.with_projection("uniform") if chosen is not None and chosen.projection != "uniform" else sensor
+
+
 def _checkpoint_sensor(model: Path) -> Any:
     """The sensor a checkpoint was trained for (read with weights_only, as every checkpoint load)."""
     from sgmos_tools.models.checkpoint import read_checkpoint
@@ -187,6 +196,8 @@ def run_all(
     input, out = Path(input), Path(out)
     if sensor is None and model is not None:
         sensor = _checkpoint_sensor(Path(model))  # preprocess at the network's size, not hdl64's
+    if model is None and guess_kind(input) != "store":
+        sensor = _uniform_for_geometric(input, sensor)
     pre_kw = dict(sensor=sensor, poses=poses, sequences=sequences, topic=topic, poses_topic=poses_topic)
     pre_kw |= dict(frames=frames, workers=workers)
     stores, pre_sec, warnings = _stores(input, out, pre_kw, force, progress)

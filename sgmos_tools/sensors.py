@@ -85,7 +85,7 @@ class Sensor:
         H2, W2 = H or self.H, W or self.W
         if self.beams is not None and H2 != self.H:
             raise ConfigError(f"sensor {self.name!r} has a {self.H}-beam table: its rows cannot change")
-        if self.beams is not None and self.beams.staggered and W2 != self.W:
+        if self.beams is not None and self.beams.staggered and W2 != self.W and self.projection == "beams":
             raise ConfigError(f"sensor {self.name!r}: its pixel shift is for {self.W} columns; columns cannot change")
         return replace(self, H=H2, W=W2, name=self.name if (H2, W2) == (self.H, self.W) else f"{self.name}@{H2}x{W2}")
 

@@ -61,3 +61,16 @@ def test_run_with_a_model_preprocesses_at_the_checkpoints_size(kitti_seq, tmp_pa
     assert res.exit_code == 0, res.output
     store = SequenceStore(out / "store")
     assert (store.sensor.H, store.sensor.W) == (64, 512)
+
+
+def test_geometric_run_on_ouster_uses_its_table_in_uniform_images(ouster_root, tmp_path):
+    from sgmos_tools.detect import GeometricDetector
+
+    out = tmp_path / "run"
+    res = runner.invoke(app, ["run", str(ouster_root / "sequences" / "00"), "--out", str(out), "--no-map", "--quiet"])
+    assert res.exit_code == 0, res.output
+    s = SequenceStore(out / "store").sensor
+    assert (s.H, s.W, s.projection) == (128, 1024, "uniform") and s.beams is not None
+    (beams,) = preprocess_input(ouster_root / "sequences" / "00", tmp_path / "b", poses="dataset", workers=1)
+    with pytest.raises(ConfigError, match="uniform range images"):
+        GeometricDetector(beams.store)

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import ConfigError
 from ..geometry import invert, relative_pose
 from ..labels import MOS_MOVING, MOS_STATIC
 from ..sensors import Sensor
@@ -48,6 +49,11 @@ class GeometricDetector:
     def __init__(
         self, store: SequenceStore, params: GeometricParams | None = None, *, cache: int | None = None
     ) -> None:
+        if store.sensor.projection != "uniform":
+            raise ConfigError(
+                f"{store.root}: the geometric method reads uniform range images, this store is in the "
+                f"{store.sensor.projection!r} mode; preprocess it with a uniform sensor (run does so itself)"
+            )
         self.store = store
         self.params = params or GeometricParams()
         # every scan within +-far of the target is reused by the next targets: keep them all, no more
@@ -140,6 +146,7 @@ class GeometricDetector:
                 max_incidence=p.max_incidence,
                 default_incidence=p.default_incidence,
                 ego_range=p.ego_range,
+                max_view_change=p.max_view_change,
             )
         return np.asarray(js, dtype=np.int64) - t, out
 

@@ -29,6 +29,7 @@ class GeometricParams:
     max_incidence: float = 80.0  # no FREE evidence at more grazing incidence
     default_incidence: float = 60.0  # where no normal could be estimated
     ego_range: float = 2.5  # points and query returns nearer than this carry no evidence
+    max_view_change: float = 20.0  # no FREE evidence from a view turned further (poles seen from the side)
     min_free: int = 2  # vote: n_free >= min_free and n_free >= free_ratio * (n_free + n_hit)
     free_ratio: float = 0.5
     vote_from: tuple[int, ...] = (1, 5)  # also vote over only the scans at least this far apart (slow movers)
@@ -52,6 +53,8 @@ class GeometricParams:
             raise ConfigError("geometric parameter far_step must be >= 1")
         if self.near < 1 and self.far < self.far_step:
             raise ConfigError("geometric parameters near/far select no neighbouring scans")
+        if not 0.0 < self.max_view_change <= 180.0:
+            raise ConfigError("geometric parameter max_view_change must lie in (0, 180] degrees")
         if not 0.0 < self.max_incidence < 90.0 or not 0.0 <= self.default_incidence < 90.0:
             raise ConfigError("geometric incidence angles must lie in [0, 90) degrees")
         object.__setattr__(self, "vote_from", tuple(int(m) for m in self.vote_from))

@@ -51,6 +51,7 @@ def visibility_kernel(
     max_tan: float,
     default_tan: float,
     ego: float,
+    min_cos_view: float,
     out: np.ndarray,
 ) -> None:  # pragma: no cover - compiled
     """Classify every active point (xyz, target frame) against query ranges (H, W); T: query <- target."""
@@ -98,9 +99,13 @@ def visibility_kernel(
                 if abs(rq - r) <= tau:
                     hit = True
                 mn = min(mn, rq)
+        # FREE needs a view of p from nearly the target's direction: seen from far around, a surface point of a
+        # small object (a pole) sits on its silhouette, and the query ray passes beside it (issue 10)
+        rt = math.sqrt(x * x + y * y + z * z)
+        cos_view = (x * (x - ox) + y * (y - oy) + z * (z - oz)) / max(rt * r, 1e-12)
         if hit:
             out[i] = 2
-        elif not invalid and not grazing and mn > r + tau:
+        elif not invalid and not grazing and mn > r + tau and cos_view >= min_cos_view:
             out[i] = 1
 
 
@@ -120,8 +125,13 @@ def classify(
     max_incidence: float,
     default_incidence: float,
     ego_range: float,
+    max_view_change: float = 180.0,
 ) -> np.ndarray:
-    """(N,) int8 NONE / FREE / HIT of target points against one query range image."""
+    """(N,) int8 NONE / FREE / HIT of target points against one query range image.
+
+    ``max_view_change`` (degrees): no FREE evidence from a query that sees the point from a direction turned
+    further than this from the target scan's.
+    """
     up, down, _ = extended_fov(sensor)
     beam = beam_scale * max(sensor.fov_rad / sensor.H, 2.0 * math.pi / sensor.W)
     out = np.zeros(xyz.shape[0], dtype=np.int8)
@@ -142,6 +152,7 @@ def classify(
         math.tan(math.radians(max_incidence)),
         math.tan(math.radians(default_incidence)),
         float(ego_range),
+        math.cos(math.radians(min(max_view_change, 180.0))),
         out,
     )
     return out

@@ -58,12 +58,12 @@ def data_sensor(input: str | Path) -> tuple[Sensor, Path] | None:
 
 
 def check_declared(chosen: Sensor, declared: tuple[Sensor, Path] | None, force: bool) -> None:
-    """Refuse a chosen sensor whose image or mode differs from the one the data declares, unless forced."""
+    """Refuse a chosen sensor whose image size differs from the one the data declares, unless forced."""
     if declared is None or force:
         return
     d, path = declared
-    if (chosen.H, chosen.W, chosen.projection) != (d.H, d.W, d.projection):
+    if (chosen.H, chosen.W) != (d.H, d.W):
         raise ConfigError(
-            f"--sensor {chosen.name} ({chosen.H}x{chosen.W}, {chosen.projection}) does not fit the data: {path} "
-            f"declares {d.name} ({d.H}x{d.W}, {d.projection}); leave --sensor out to use it, or add --force"
+            f"--sensor {chosen.name} ({chosen.H}x{chosen.W}) does not fit the data: {path} declares {d.name} "
+            f"({d.H}x{d.W}); leave --sensor out to use it, or add --force"
         )
