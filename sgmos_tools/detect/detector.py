@@ -147,6 +147,7 @@ class GeometricDetector:
                 default_incidence=p.default_incidence,
                 ego_range=p.ego_range,
                 max_view_change=p.max_view_change,
+                lateral_margin=p.lateral_margin,
             )
         return np.asarray(js, dtype=np.int64) - t, out
 

@@ -29,7 +29,8 @@ class GeometricParams:
     max_incidence: float = 80.0  # no FREE evidence at more grazing incidence
     default_incidence: float = 60.0  # where no normal could be estimated
     ego_range: float = 2.5  # points and query returns nearer than this carry no evidence
-    max_view_change: float = 20.0  # no FREE evidence from a view turned further (poles seen from the side)
+    max_view_change: float = 10.0  # a view turned further than this from the target's ...
+    lateral_margin: float = 0.2  # ... counts a return within tau this far aside as HIT (poles seen from the side)
     min_free: int = 2  # vote: n_free >= min_free and n_free >= free_ratio * (n_free + n_hit)
     free_ratio: float = 0.5
     vote_from: tuple[int, ...] = (1, 5)  # also vote over only the scans at least this far apart (slow movers)
@@ -62,7 +63,7 @@ class GeometricParams:
             raise ConfigError("geometric parameter vote_from needs offsets >= 1")
         if not 0.0 <= self.free_ratio <= 1.0:
             raise ConfigError("geometric parameter free_ratio must lie in [0, 1]")
-        for name in ("tau0", "tau_rel", "beam_scale", "ego_range", "grow_tau0", "grow_rel"):
+        for name in ("tau0", "tau_rel", "beam_scale", "ego_range", "grow_tau0", "grow_rel", "lateral_margin"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"geometric parameter {name} must be >= 0")
 

@@ -52,6 +52,7 @@ def visibility_kernel(
     default_tan: float,
     ego: float,
     min_cos_view: float,
+    lateral_margin: float,
     out: np.ndarray,
 ) -> None:  # pragma: no cover - compiled
     """Classify every active point (xyz, target frame) against query ranges (H, W); T: query <- target."""
@@ -99,13 +100,23 @@ def visibility_kernel(
                 if abs(rq - r) <= tau:
                     hit = True
                 mn = min(mn, rq)
-        # FREE needs a view of p from nearly the target's direction: seen from far around, a surface point of a
-        # small object (a pole) sits on its silhouette, and the query ray passes beside it (issue 10)
-        rt = math.sqrt(x * x + y * y + z * z)
-        cos_view = (x * (x - ox) + y * (y - oy) + z * (z - oz)) / max(rt * r, 1e-12)
+        # seen from a direction turned far from the target's, a surface point of a small object (a pole) sits on
+        # its silhouette and the query ray passes just beside it: a return within tau of r up to lateral_margin
+        # metres aside then counts as HIT (issue 10); views from nearly the same direction keep the plain window
+        if not hit and lateral_margin > 0.0:
+            rt = math.sqrt(x * x + y * y + z * z)
+            cos_view = (x * (x - ox) + y * (y - oy) + z * (z - oz)) / max(rt * r, 1e-12)
+            if cos_view < min_cos_view:
+                wide = min(math.ceil(math.atan2(lateral_margin, r) * W / (2.0 * math.pi)), W // 8)
+                for dc in range(-wide, wide + 1):
+                    cc = (col + dc) % W
+                    for dr in range(-half_rows, half_rows + 1):
+                        rr = row + dr
+                        if 0 <= rr < H and ranges[rr, cc] >= ego and abs(ranges[rr, cc] - r) <= tau:
+                            hit = True
         if hit:
             out[i] = 2
-        elif not invalid and not grazing and mn > r + tau and cos_view >= min_cos_view:
+        elif not invalid and not grazing and mn > r + tau:
             out[i] = 1
 
 
@@ -126,11 +137,13 @@ def classify(
     default_incidence: float,
     ego_range: float,
     max_view_change: float = 180.0,
+    lateral_margin: float = 0.0,
 ) -> np.ndarray:
     """(N,) int8 NONE / FREE / HIT of target points against one query range image.
 
-    ``max_view_change`` (degrees): no FREE evidence from a query that sees the point from a direction turned
-    further than this from the target scan's.
+    ``max_view_change`` (degrees), ``lateral_margin`` (metres): a query that sees the point from a direction
+    turned further than max_view_change from the target scan's counts a return within tau up to lateral_margin
+    aside as HIT.
     """
     up, down, _ = extended_fov(sensor)
     beam = beam_scale * max(sensor.fov_rad / sensor.H, 2.0 * math.pi / sensor.W)
@@ -153,6 +166,7 @@ def classify(
         math.tan(math.radians(default_incidence)),
         float(ego_range),
         math.cos(math.radians(min(max_view_change, 180.0))),
+        float(lateral_margin),
         out,
     )
     return out
