@@ -109,7 +109,9 @@ def _checkpoint_sensor(model: Path) -> Any:
     """The sensor a checkpoint was trained for (read with weights_only, as every checkpoint load)."""
     from sgmos_tools.models.checkpoint import read_checkpoint
     from sgmos_tools.sensors import Sensor
+    from sgmos_tools.training.demo import resolve_model
 
+    model = resolve_model(model)
     ckpt = read_checkpoint(model)
     try:
         return Sensor.from_dict(dict(ckpt["sensor"]))

@@ -51,13 +51,10 @@ def test_ouster_metadata_beside_the_data_is_used(ouster_root, tmp_path):
 
 
 def test_run_with_a_model_preprocesses_at_the_checkpoints_size(kitti_seq, tmp_path):
-    from sgmos_tools.training.demo import demo_checkpoint
-
     out = tmp_path / "run"
     res = runner.invoke(
-        app, ["run", str(kitti_seq), "--out", str(out), "--model", str(demo_checkpoint()), "--frames", "0:2",
-              "--no-map", "--quiet"],
-    )  # fmt: skip
+        app, ["run", str(kitti_seq), "--out", str(out), "--model", "demo", "--frames", "0:2", "--no-map", "--quiet"]
+    )
     assert res.exit_code == 0, res.output
     store = SequenceStore(out / "store")
     assert (store.sensor.H, store.sensor.W) == (64, 512)
