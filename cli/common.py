@@ -15,7 +15,8 @@ SensorOpt = Annotated[
     str,
     typer.Option(
         "--sensor",
-        help="Sensor preset (hdl64, hdl64-512, vlp16, vlp32, os1-64, os1-128) or a .toml/.yaml sensor file.",
+        help="Sensor preset (hdl64, hdl64-512, vlp16, vlp32, os1-64, os1-128, or a *-beams table preset), a "
+        ".toml/.yaml sensor file or an Ouster metadata .json.",
         show_default=True,
     ),
 ]
