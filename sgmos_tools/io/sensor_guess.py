@@ -76,7 +76,11 @@ def sensor_evidence(points: np.ndarray, *, ring: np.ndarray | None = None, rows:
 
 def suggest_preset(beams: int, fov_up: float, fov_down: float) -> str | None:
     """The preset with that many rows whose field of view best matches, or None when no preset has the rows."""
-    candidates = [s for s in PRESETS.values() if beams == s.H and "@" not in s.name and s.name != "hdl64-512"]
+    candidates = [
+        s
+        for s in PRESETS.values()
+        if beams == s.H and "@" not in s.name and s.name != "hdl64-512" and s.beams is None  # tables: not guessed
+    ]
     if not candidates:
         return None
     return min(candidates, key=lambda s: abs(s.fov_up - fov_up) + abs(s.fov_down - fov_down)).name
