@@ -90,6 +90,10 @@ def main() -> None:
             for poses in a.poses:
                 out = a.work / f"store-{name}-{seed}-{a.frames}-{a.skew}-{poses}-{a.width}"
                 kw = {"poses_topic": "/pose"} if (a.skew == "on" and poses == "dataset") else {"poses": poses}
+                if a.only_network:
+                    net = network_iou(src, Path(f"{out}-net"), sensor.H, kw)
+                    print(json.dumps({"sensor": name, "seed": seed, "poses": poses, "network_iou": net}), flush=True)
+                    continue
                 (res,) = preprocess_input(src, out, sensor=sensor, workers=1, force=True, **kw)
                 store = res.store
                 shutil.rmtree(store.predictions_dir, ignore_errors=True)
