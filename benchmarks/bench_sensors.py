@@ -6,8 +6,9 @@ times and the exact poses on /pose, which preprocess uses to deskew before proje
 with ``kiss-icp`` the scans stay skewed and only the odometry deskews internally). Projection: the table's uniform
 image at ``--width`` columns (the geometric method and the demo network read uniform images). Then:
 the geometric method (moving IoU / precision / recall over all scans), the raw-resolution map without its
-moving points (SA / DA / AA, 0.05 m rule, ``--dilate`` as ``run`` uses), the demo SG-MOS checkpoint (64-row
-sensors only: it is a 64 x 512 network) and the fill / winning share of the range image in both modes.
+moving points (SA / DA / AA, 0.05 m rule, ``--dilate`` as ``run`` uses), the demo SG-MOS checkpoint (64-beam
+sensors only, on the scans projected as it was trained: hdl64-512) and the fill / winning share of a fired scan
+at the table's own columns in both modes.
 
 Tuning and reporting are kept apart: the only tuned parameter of this issue (max_view_change) was chosen on real
 KITTI frame 0; report with seeds and sensors not used for anything else (say which in the README).
@@ -48,14 +49,17 @@ def fill_stats(name: str, seed: int) -> dict[str, float]:
     return out
 
 
-def network_iou(store: Any) -> float | None:
-    """Moving IoU of the packaged demo checkpoint on a 64 x 512 store (None for other sizes)."""
-    if (store.sensor.H, store.sensor.W) != (64, 512):
+def network_iou(src: Path, out_root: Path, beams: int, poses_kw: dict[str, Any]) -> float | None:
+    """Moving IoU of the packaged demo checkpoint (a 64 x 512 hdl64-512 network) on the scans projected the way
+    it was trained (the paper's uniform HDL-64 image); None for sensors without 64 beams."""
+    if beams != 64:
         return None
     from sgmos_tools.pipelines.segment import segment_store
 
     from sgmos_tools.training.demo import demo_checkpoint
 
+    (res,) = preprocess_input(src, out_root, sensor="hdl64-512", workers=1, force=True, **poses_kw)
+    store = res.store
     out = store.root / "predictions-demo"
     shutil.rmtree(out, ignore_errors=True)
     try:
@@ -75,6 +79,7 @@ def main() -> None:
     ap.add_argument("--width", type=int, default=512)
     ap.add_argument("--dilate", type=float, default=0.3)
     ap.add_argument("--no-map", action="store_true")
+    ap.add_argument("--only-network", action="store_true", help="Only the demo network's IoU (64-beam sensors).")
     ap.add_argument("--work", type=Path, default=Path("/tmp/sgmos-bench-sensors"))
     a = ap.parse_args()
     rows = []
@@ -105,7 +110,7 @@ def main() -> None:
                        **score(store, geo.out_dir)}  # fmt: skip
                 if not a.no_map:
                     row.update(map_scores(store, a.work, f"{name}-{seed}-{poses}", dilate=a.dilate))
-                row["network_iou"] = network_iou(store)
+                row["network_iou"] = network_iou(src, Path(f"{out}-net"), sensor.H, kw)
                 row.update(fill_stats(name, seed))
                 rows.append(row)
                 print(json.dumps(row), flush=True)
