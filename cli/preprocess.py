@@ -41,6 +41,10 @@ def preprocess(
     frames: FramesOpt = None,
     workers: WorkersOpt = 0,
     force: ForceOpt = False,
+    deskew: Annotated[
+        str,
+        typer.Option(help="auto: deskew scans with per-point times using the dataset / log / file poses; off."),
+    ] = "auto",
     quiet: QuietOpt = False,
 ) -> None:
     """Project every scan into a range image and store it with poses, times and labels.
@@ -66,6 +70,7 @@ def preprocess(
         frames=frames,
         workers=workers,
         force=force,
+        deskew=deskew,
         progress=RichProgress(console, disable=quiet),
     )
     from rich.table import Table

@@ -272,6 +272,7 @@ def preprocess_input(
     frames: str | None = None,
     workers: int = 0,
     force: bool = False,
+    deskew: str = "auto",
     progress: Progress | None = None,
 ) -> list[PreprocessResult]:
     """Preprocess every sequence an input path holds; several sequences go to ``out/<sequence>``.
@@ -303,6 +304,8 @@ def preprocess_input(
     for src in sources:
         target = Path(out) if len(sources) == 1 else Path(out) / getattr(src, "sequence", src.path.stem)
         results.append(
-            preprocess_source(src, target, sensor_obj, poses=poses, force=force, workers=workers, progress=progress)
+            preprocess_source(
+                src, target, sensor_obj, poses=poses, force=force, workers=workers, deskew=deskew, progress=progress
+            )
         )
     return results

@@ -140,3 +140,16 @@ def test_bad_ouster_metadata_names_the_file(ouster_root, tmp_path):
         (tmp_path / name).write_text(json.dumps(d))
         with pytest.raises(InputError, match=name.replace(".", r"\.")):
             get_sensor(str(tmp_path / name))
+
+
+def test_cli_refuses_bad_metadata_in_one_line(ouster_root, tmp_path):
+    from sgmos_tools.cli.main import app
+    from typer.testing import CliRunner
+
+    bad = tmp_path / "meta.json"
+    bad.write_text(json.dumps({"beam_altitude_angles": [1.0, 0.0], "data_format": {"pixels_per_column": 2}}))
+    res = CliRunner().invoke(
+        app, ["preprocess", str(ouster_root / "sequences" / "00"), "--out", str(tmp_path / "s"), "--sensor", str(bad)]
+    )
+    assert res.exit_code == 2 and "meta.json" in res.output and "Traceback" not in res.output
+    assert not (tmp_path / "s").exists()
