@@ -15,8 +15,18 @@ SensorOpt = Annotated[
     str,
     typer.Option(
         "--sensor",
-        help="Sensor preset (hdl64, hdl64-512, vlp16, vlp32, os1-64, os1-128) or a .toml/.yaml sensor file.",
+        help="Sensor preset (hdl64, hdl64-512, vlp16, vlp32, os1-64, os1-128, or a *-beams table preset), a "
+        ".toml/.yaml sensor file or an Ouster metadata .json.",
         show_default=True,
+    ),
+]
+DataSensorOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--sensor",
+        help="Sensor preset (hdl64, hdl64-512, vlp16, vlp32, os1-64, os1-128, *-beams), a .toml/.yaml sensor file "
+        "or an Ouster metadata .json; default: the data's own (sim.json, an Ouster .json beside it; with --model "
+        "the checkpoint's), else hdl64.",
     ),
 ]
 OptionalSensorOpt = Annotated[

@@ -10,6 +10,7 @@ Layout (format version 1)::
                                  (then only the scans preprocess filtered, which take precedence)
     STORE/point_times/NNNNNN.npy per-point time in seconds relative to the scan stamp (when the source has it
                                  and they are usable: none for a scan whose times were dropped)
+    STORE/raw_points/NNNNNN.bin  the points before deskewing, when preprocess deskewed them (points/ is deskewed)
     STORE/labels/NNNNNN.label    ground truth (SemanticKITTI raw uint32), when the source has it
     STORE/poses.npy, poses.txt   (N, 4, 4) LiDAR-frame poses, and the same in KITTI text form
     STORE/poses.tum              the same poses with the scan times in TUM format (for evo)
@@ -138,13 +139,19 @@ class SequenceStore:
         return rc[0], rc[1]
 
     def points(self, i: int) -> np.ndarray:
-        """(N, 4) float32 raw points in the scan's original order (degenerate points filtered by preprocess)."""
+        """(N, 4) float32 points in the scan's original order (degenerate points filtered by preprocess, deskewed
+        when the manifest says so)."""
         own = self._file("points", i, ".bin")
         path = own if own.is_file() else self._points_dir / f"{self.names[i]}.bin"
         pts = read_bin(path)
         if pts.shape[0] != self._npoints[i]:
             raise StoreError(path, f"has {pts.shape[0]} points, the store recorded {self._npoints[i]}")
         return pts
+
+    def raw_points(self, i: int) -> np.ndarray:
+        """(N, 4) float32 points as the sensor reported them (before deskewing; ``points`` when not deskewed)."""
+        path = self.root / "raw_points" / f"{self.names[i]}.bin"
+        return read_bin(path) if path.is_file() else self.points(i)
 
     def point_times(self, i: int) -> np.ndarray | None:
         """Per-point times of scan i (seconds relative to its stamp), or None when it has none usable."""
@@ -220,7 +227,7 @@ class StoreWriter:
         self._write_manifest({"complete": False})
 
     def _wipe(self) -> None:
-        for sub in ("range", "index", "pixels", "points", "labels", "point_times", "predictions"):
+        for sub in ("range", "index", "pixels", "points", "raw_points", "labels", "point_times", "predictions"):
             shutil.rmtree(self.root / sub, ignore_errors=True)
         for f in ("poses.npy", "poses.txt", "poses.tum", "times.npy", MANIFEST):
             (self.root / f).unlink(missing_ok=True)
@@ -260,13 +267,17 @@ class StoreWriter:
         labels: np.ndarray | None = None,
         point_times: np.ndarray | None = None,
         copy_points: bool = False,
+        raw_points: np.ndarray | None = None,
     ) -> None:
         """Write one scan's files; the range image goes last so its presence marks completion.
 
-        ``copy_points`` writes the points even into a store that references KITTI files (a filtered scan).
+        ``copy_points`` writes the points even into a store that references KITTI files (a filtered scan);
+        ``raw_points``: the points as the sensor reported them when ``points`` were deskewed (kept apart).
         """
         if self.points_ref is None or copy_points:
             write_bin(self.root / "points" / f"{name}.bin", points)
+        if raw_points is not None:
+            write_bin(self.root / "raw_points" / f"{name}.bin", raw_points)
         if labels is not None:
             write_label(self.root / "labels" / f"{name}.label", labels)
         if point_times is not None:
