@@ -41,6 +41,13 @@ def preprocess(
     frames: FramesOpt = None,
     workers: WorkersOpt = 0,
     force: ForceOpt = False,
+    drift: Annotated[
+        bool, typer.Option("--drift", help="Also run KISS-ICP against the dataset poses and report its drift.")
+    ] = False,
+    drift_uncorrected: Annotated[
+        bool,
+        typer.Option("--drift-uncorrected", help="With --drift on KITTI: a second run without the 0.205 deg fix."),
+    ] = False,
     quiet: QuietOpt = False,
 ) -> None:
     """Project every scan into a range image and store it with poses, times and labels.
@@ -66,6 +73,8 @@ def preprocess(
         frames=frames,
         workers=workers,
         force=force,
+        report_drift=drift,
+        drift_uncorrected=drift_uncorrected,
         progress=RichProgress(console, disable=quiet),
     )
     from rich.table import Table

@@ -75,14 +75,17 @@ def preprocess_source(
     force: bool = False,
     workers: int = 0,
     kitti_correction: bool | None = None,
-    report_drift: bool = True,
+    report_drift: bool = False,
+    drift_uncorrected: bool = False,
     progress: Progress | None = None,
 ) -> PreprocessResult:
     """Project every scan of ``source`` into a store at ``out``; poses by ``poses``.
 
     ``poses``: 'auto' (the dataset's when present, else KISS-ICP), 'kiss-icp', 'dataset', or a KITTI pose file
-    (LiDAR frame). A second run with the same parameters resumes, skipping completed scans. With dataset poses,
-    KISS-ICP also runs to report its drift against them unless ``report_drift`` is false.
+    (LiDAR frame). A second run with the same parameters resumes, skipping completed scans. With dataset poses and
+    ``report_drift``, one KISS-ICP run reports its drift against them (also the run that gives the poses when
+    ``poses`` is 'kiss-icp'); ``drift_uncorrected`` adds a second run without the KITTI vertical-angle correction.
+    Without ``report_drift``, dataset or file poses run no odometry at all.
     """
     progress = progress or NullProgress()
     t0 = time.perf_counter()
@@ -110,9 +113,8 @@ def preprocess_source(
         from sgmos_tools.odometry import KissOdometry
 
         odom = KissOdometry(sensor, kitti_correction=kitti_correction)
-        odom_plain = (
-            KissOdometry(sensor, kitti_correction=False) if kitti_correction and dataset_poses is not None else None
-        )
+        both = report_drift and drift_uncorrected and kitti_correction and dataset_poses is not None
+        odom_plain = KissOdometry(sensor, kitti_correction=False) if both else None
     records: list[ScanRecord] = []
     times: list[float] = []
     stats = _Stats()
@@ -226,6 +228,8 @@ def preprocess_input(
     frames: str | None = None,
     workers: int = 0,
     force: bool = False,
+    report_drift: bool = False,
+    drift_uncorrected: bool = False,
     progress: Progress | None = None,
 ) -> list[PreprocessResult]:
     """Preprocess every sequence an input path holds; several sequences go to ``out/<sequence>``."""
@@ -247,6 +251,16 @@ def preprocess_input(
     for src in sources:
         target = Path(out) if len(sources) == 1 else Path(out) / getattr(src, "sequence", src.path.stem)
         results.append(
-            preprocess_source(src, target, sensor_obj, poses=poses, force=force, workers=workers, progress=progress)
+            preprocess_source(
+                src,
+                target,
+                sensor_obj,
+                poses=poses,
+                force=force,
+                workers=workers,
+                report_drift=report_drift,
+                drift_uncorrected=drift_uncorrected,
+                progress=progress,
+            )
         )
     return results

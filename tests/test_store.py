@@ -20,7 +20,7 @@ SENSOR = get_sensor("hdl64-512")
 @pytest.fixture(scope="module")
 def store_dataset(kitti_seq, tmp_path_factory):
     out = tmp_path_factory.mktemp("store") / "s"
-    preprocess_input(kitti_seq, out, sensor=SENSOR, poses="dataset")
+    preprocess_input(kitti_seq, out, sensor=SENSOR, poses="dataset", report_drift=True, drift_uncorrected=True)
     return open_store(out)
 
 
@@ -48,12 +48,25 @@ def test_store_poses_times_manifest(store_dataset, kitti_seq):
     assert [s["points"] for s in m["scans"]] == [124668, 124605, 124478, 124167, 123969, 123924]
     # KITTI input is referenced, not copied
     assert m["points_ref"].endswith("velodyne") and not (store.root / "points").exists()
-    # drift of KISS-ICP against the dataset poses is reported when both exist
+    # drift of KISS-ICP against the dataset poses is reported when asked for (--drift --drift-uncorrected)
     assert m["drift"]["kiss_icp"]["path_length_m"] == pytest.approx(4.3, abs=0.1)
     assert "kiss_icp_uncorrected" in m["drift"]
     assert set(m["stats"]) == {"means", "stds", "pixels"}
     # only frame 0 of the shared data has a label file: ground truth needs every scan
     assert not store.has_labels and store.labels(0) is None
+
+
+def test_dataset_poses_run_no_odometry(kitti_seq, tmp_path, monkeypatch):
+    from sgmos_tools import odometry
+
+    made = []
+    real = odometry.KissOdometry
+    monkeypatch.setattr(odometry, "KissOdometry", lambda *a, **k: made.append(k) or real(*a, **k))
+    preprocess_input(kitti_seq, tmp_path / "a", sensor=SENSOR, poses="dataset", frames="0:3")
+    assert made == [] and "drift" not in open_store(tmp_path / "a").manifest
+    preprocess_input(kitti_seq, tmp_path / "b", sensor=SENSOR, poses="kiss-icp", frames="0:3", report_drift=True)
+    # one KISS-ICP run gives the poses and the drift report; the uncorrected run only when asked for
+    assert len(made) == 1 and set(open_store(tmp_path / "b").manifest["drift"]) == {"kiss_icp"}
 
 
 def test_labels_copied_when_complete(kitti_seq, tmp_path):
