@@ -96,3 +96,25 @@ def test_probabilities_agree_with_classes(sim_store, predicted):
         _, _, pred, _ = _scan(sim_store, predicted, i)
         prob = np.load(predicted / f"{sim_store.names[i]}.prob.npy").astype(np.float32)
         assert prob[pred == MOS_MOVING].mean() > 0.5 > prob[pred == MOS_STATIC].mean()
+
+
+def test_fused_parallel_counts_equal_the_per_pair_states(sim_store):
+    # detect() counts FREE / HIT over all neighbours in one parallel kernel; the per-pair classify path (the
+    # unit-tested test) counted in numpy must give the same numbers, for a scan with neighbours on both sides
+    from sgmos_tools.detect import GeometricDetector
+    from sgmos_tools.detect.normals import range_image_normals
+
+    det = GeometricDetector(sim_store)
+    for t in (0, 12):
+        xyz = sim_store.points(t)[:, :3].astype(np.float64)
+        row, col = sim_store.pixels(t)
+        on = row >= 0
+        active = on & (np.linalg.norm(xyz, axis=1) >= det.params.ego_range)
+        normals = np.full(xyz.shape, np.nan, dtype=np.float32)
+        normals[on] = range_image_normals(np.asarray(sim_store.range_image(t)))[row[on], col[on]]
+        offsets, states = det.states(t, xyz, normals, active)
+        ref_free, ref_hit = det.states_counts(offsets, states)
+        fast_free, fast_hit = det.counts(t, xyz, normals, active)
+        assert ref_free.shape == (2, xyz.shape[0]) and ref_free.sum() > 0 and ref_hit.sum() > 0
+        np.testing.assert_array_equal(fast_free, ref_free)
+        np.testing.assert_array_equal(fast_hit, ref_hit)

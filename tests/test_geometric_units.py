@@ -159,3 +159,22 @@ def test_pose_refinement_recovers_a_perturbed_pose():
     assert inliers > 1000
     assert np.linalg.norm(fixed[:3, 3]) < 0.03
     assert np.abs(fixed[:3, :3] - np.eye(3)).max() < np.radians(0.1)
+
+
+def test_compiled_refinement_equals_the_numpy_steps():
+    # the compiled normal equations are the numpy step written as a loop: same pose to rounding
+    from sgmos_tools.detect.refine import coarse_image, refine_pose, refine_pose_numpy
+    from sgmos_tools.sim import Simulator, build_scene
+
+    sensor = get_sensor("hdl64")
+    sim = Simulator(build_scene(seed=3), "hdl64")
+    image, coarse_sensor = coarse_image(project(sim.render(8)[0], sensor).image, sensor)
+    xyz = sim.render(6)[0][:, :3].astype(np.float64)[::40]
+    wrong = np.eye(4)
+    wrong[:3, 3] = [1.2, 0.2, -0.03]  # about two scans of driving, plus an error
+    normals = range_image_normals(image)
+    fast, n_fast = refine_pose(xyz, wrong, image, normals, coarse_sensor)
+    slow, n_slow = refine_pose_numpy(xyz, wrong, image, normals, coarse_sensor)
+    assert n_fast == n_slow > 500
+    np.testing.assert_allclose(fast, slow, atol=1e-9)
+    assert np.abs(fast - wrong).max() > 1e-3  # the step did move the pose

@@ -19,7 +19,7 @@ from .grow import grow_region
 from .normals import range_image_normals
 from .params import GeometricParams, neighbours
 from .refine import coarse_image, refine_pose
-from .visibility import FREE, HIT, classify
+from .visibility import FREE, HIT, classify, count_states
 
 
 @dataclass
@@ -120,47 +120,65 @@ class GeometricDetector:
         return img
 
     def states(self, t: int, xyz: np.ndarray, normals: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, ...]:
-        """(offsets (K,), states (K, N) int8 NONE/FREE/HIT) of scan t's points against each neighbouring scan."""
-        p, store = self.params, self.store
-        js = neighbours(t, len(store), p)
+        """(offsets (K,), states (K, N) int8 NONE/FREE/HIT) of scan t's points against each neighbouring scan,
+        one pair at a time (the reference for `counts`)."""
+        store = self.store
+        js = neighbours(t, len(store), self.params)
         out = np.zeros((len(js), xyz.shape[0]), dtype=np.int8)
         for k, j in enumerate(js):
-            out[k] = classify(
-                xyz,
-                normals,
-                active,
-                self.relative(t, j),  # takes scan t's points into scan j's frame
-                self.ranges(j),
-                store.sensor,
-                half_rows=p.window_rows,
-                half_cols=p.window_cols,
-                tau0=p.tau0,
-                tau_rel=p.tau_rel,
-                beam_scale=p.beam_scale,
-                max_incidence=p.max_incidence,
-                default_incidence=p.default_incidence,
-                ego_range=p.ego_range,
-            )
+            # takes scan t's points into scan j's frame
+            out[k] = classify(xyz, normals, active, self.relative(t, j), self.ranges(j), store.sensor,
+                              **self._test_kwargs())  # fmt: skip
         return np.asarray(js, dtype=np.int64) - t, out
 
-    def vote(self, offsets: np.ndarray, states: np.ndarray) -> tuple[np.ndarray, ...]:
-        """(moving, prob, n_free, n_hit) per point: the vote rule over the scans at least m apart, for each m of
-        ``vote_from``; a slow object still answers HIT from near scans, yet far ones see through its place."""
+    def _test_kwargs(self) -> dict[str, float | int]:
         p = self.params
-        moving = np.zeros(states.shape[1], dtype=bool)
-        prob = np.zeros(states.shape[1], dtype=np.float32)
-        n_free_all = n_hit_all = None
-        for m in sorted(set(p.vote_from)):
+        return {
+            "half_rows": p.window_rows,
+            "half_cols": p.window_cols,
+            "tau0": p.tau0,
+            "tau_rel": p.tau_rel,
+            "beam_scale": p.beam_scale,
+            "max_incidence": p.max_incidence,
+            "default_incidence": p.default_incidence,
+            "ego_range": p.ego_range,
+        }
+
+    def counts(self, t: int, xyz: np.ndarray, normals: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, ...]:
+        """(n_free, n_hit), each (len(vote_from), N): the FREE / HIT counts of `states` per vote band, computed in
+        one parallel pass over all neighbouring scans (the fast path of `detect`)."""
+        js = neighbours(t, len(self.store), self.params)
+        bands = np.asarray(sorted(set(self.params.vote_from)), dtype=np.int64)
+        offsets = np.abs(np.asarray(js, dtype=np.int64) - t)
+        band_of = np.searchsorted(bands, offsets, side="right")  # how many bands' "at least m apart" it meets
+        Ts = np.stack([self.relative(t, j) for j in js]) if js else np.zeros((0, 4, 4))
+        sensor = self.store.sensor
+        ranges = np.stack([self.ranges(j) for j in js]) if js else np.zeros((0, sensor.H, sensor.W), np.float32)
+        return count_states(xyz, normals, active, Ts, ranges, band_of, len(bands), self.store.sensor,
+                            **self._test_kwargs())  # fmt: skip
+
+    def states_counts(self, offsets: np.ndarray, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(n_free, n_hit) per vote band from per-scan `states`: the reference the fused `counts` must equal."""
+        bands = sorted(set(self.params.vote_from))
+        n_free = np.zeros((len(bands), states.shape[1]), dtype=np.int16)
+        n_hit = np.zeros_like(n_free)
+        for b, m in enumerate(bands):
             sel = np.abs(offsets) >= m
-            n_free = np.count_nonzero(states[sel] == FREE, axis=0).astype(np.int16)
-            n_hit = np.count_nonzero(states[sel] == HIT, axis=0).astype(np.int16)
-            if n_free_all is None:
-                n_free_all, n_hit_all = n_free, n_hit
-            moving |= (n_free >= p.min_free) & (n_free >= p.free_ratio * (n_free + n_hit))
-            prob = np.maximum(prob, n_free / (n_free + n_hit + 1.0))
-        if n_free_all is None:
-            n_free_all = n_hit_all = np.zeros(states.shape[1], dtype=np.int16)
-        return moving, prob, n_free_all, n_hit_all
+            n_free[b] = np.count_nonzero(states[sel] == FREE, axis=0)
+            n_hit[b] = np.count_nonzero(states[sel] == HIT, axis=0)
+        return n_free, n_hit
+
+    def vote(self, n_free: np.ndarray, n_hit: np.ndarray) -> tuple[np.ndarray, ...]:
+        """(moving, prob, n_free, n_hit) per point: the vote rule over the scans at least m apart, for each m of
+        ``vote_from`` (one row of the counts each); a slow object still answers HIT from near scans, yet far ones
+        see through its place. The counts returned are those of the first band (all neighbours)."""
+        p = self.params
+        moving = np.zeros(n_free.shape[1], dtype=bool)
+        prob = np.zeros(n_free.shape[1], dtype=np.float32)
+        for f, h in zip(n_free, n_hit, strict=True):
+            moving |= (f >= p.min_free) & (f >= p.free_ratio * (f + h))
+            prob = np.maximum(prob, f / (f + h + 1.0))
+        return moving, prob, n_free[0], n_hit[0]
 
     def detect(self, t: int) -> Detection:
         """MOS classes and moving probabilities of every point of scan t."""
@@ -175,12 +193,13 @@ class GeometricDetector:
         normals = np.full(xyz.shape, np.nan, dtype=np.float32)
         normals[on_image] = normal_img[row[on_image], col[on_image]]
 
-        offsets, states = self.states(t, xyz, normals, active)
-        moving, prob, n_free, n_hit = self.vote(offsets, states)
+        n_free_b, n_hit_b = self.counts(t, xyz, normals, active)
+        moving, prob, n_free, n_hit = self.vote(n_free_b, n_hit_b)
+        n_neighbours = len(neighbours(t, len(store), p))
         moving &= active
         grown_count = 0
         if p.grow and moving.any():
-            grown = self._grow(image, store.index_map(t), moving, n_free, n_hit, normal_img, len(offsets))
+            grown = self._grow(image, store.index_map(t), moving, n_free, n_hit, normal_img, n_neighbours)
             rg = image[0][np.maximum(row, 0), np.maximum(col, 0)]
             near_winner = np.abs(r - rg) <= p.grow_tau0 + p.grow_rel * r
             joined = active & ~moving & grown[np.maximum(row, 0), np.maximum(col, 0)] & near_winner

@@ -7,12 +7,18 @@ majority (robust weights, a shrinking inlier band) fix that before the test runs
 
 from __future__ import annotations
 
+import types
+
+import numba
 import numpy as np
 
-from ..projection.spherical import numpy_pixel
+from ..projection.spherical import make_spherical_pixel, numpy_pixel, scalar_ops
 from ..sensors import Sensor
 
 _PIXEL = numpy_pixel()
+# the projection's one formula, compiled for scalars as the projection's numba backend does
+_ops = tuple(numba.njit(cache=True)(f) if isinstance(f, types.FunctionType) else f for f in scalar_ops())
+_pixel = numba.njit(cache=True)(make_spherical_pixel(*_ops))
 REFINE_BANDS = (2.0, 1.0, 1.0, 1.0, 0.5, 0.25)  # inlier band of each Gauss-Newton step, metres
 
 
@@ -29,7 +35,91 @@ def _exp(omega: np.ndarray, tau: np.ndarray) -> np.ndarray:
     return T
 
 
+@numba.njit(cache=True, nogil=True)
+def _normal_equations(
+    xyz: np.ndarray,
+    Tc: np.ndarray,
+    qimage: np.ndarray,
+    qnormals: np.ndarray,
+    fov_up: float,
+    fov_down: float,
+    max_range: float,
+    band: float,
+) -> tuple[np.ndarray, np.ndarray, int]:  # pragma: no cover - compiled
+    """One Gauss-Newton step's weighted point-to-plane normal equations (A^T W A, A^T W d) and inlier count:
+    the loop form of `refine_pose_numpy`'s step, summed in point order."""
+    H, W = qimage.shape[1], qimage.shape[2]
+    AtA = np.zeros((6, 6))
+    Atd = np.zeros(6)
+    a = np.empty(6)
+    s2 = (band / 3.0) ** 2
+    inliers = 0
+    for i in range(xyz.shape[0]):
+        x, y, z = xyz[i, 0], xyz[i, 1], xyz[i, 2]
+        qx = Tc[0, 0] * x + Tc[0, 1] * y + Tc[0, 2] * z + Tc[0, 3]
+        qy = Tc[1, 0] * x + Tc[1, 1] * y + Tc[1, 2] * z + Tc[1, 3]
+        qz = Tc[2, 0] * x + Tc[2, 1] * y + Tc[2, 2] * z + Tc[2, 3]
+        _, v, u, valid = _pixel(qx, qy, qz, fov_up, fov_down, H, W, 0.0, max_range)
+        if not valid:
+            continue
+        r, c = int(v), int(u)
+        if not qimage[0, r, c] > 0:
+            continue
+        nx, ny, nz = float(qnormals[r, c, 0]), float(qnormals[r, c, 1]), float(qnormals[r, c, 2])
+        if np.isnan(nx):
+            continue
+        dx = qx - float(qimage[1, r, c])
+        dy = qy - float(qimage[2, r, c])
+        dz = qz - float(qimage[3, r, c])
+        d = nx * dx + ny * dy + nz * dz
+        if not (abs(d) < band and np.sqrt(dx * dx + dy * dy + dz * dz) < 2.0 * band):
+            continue
+        inliers += 1
+        a[0], a[1], a[2] = qy * nz - qz * ny, qz * nx - qx * nz, qx * ny - qy * nx
+        a[3], a[4], a[5] = nx, ny, nz
+        w = s2 / (s2 + d * d) ** 2 * s2  # Geman-McClure weight
+        for m in range(6):
+            wa = w * a[m]
+            Atd[m] += wa * d
+            for n in range(6):
+                AtA[m, n] += wa * a[n]
+    return AtA, Atd, inliers
+
+
 def refine_pose(
+    xyz: np.ndarray,
+    T: np.ndarray,
+    query_image: np.ndarray,
+    query_normals: np.ndarray,
+    sensor: Sensor,
+    *,
+    bands: tuple[float, ...] = REFINE_BANDS,
+    min_inliers: int = 200,
+    max_step: float = 1.0,
+) -> tuple[np.ndarray, int]:
+    """`refine_pose_numpy` with each step's normal equations summed by a compiled loop (several times faster)."""
+    T0 = np.asarray(T, dtype=np.float64)
+    Tc = T0.copy()
+    inliers = 0
+    pts = np.ascontiguousarray(xyz, dtype=np.float64)
+    img = np.ascontiguousarray(query_image, dtype=np.float32)
+    nrm = np.ascontiguousarray(query_normals, dtype=np.float32)
+    for band in bands:
+        AtA, Atd, inliers = _normal_equations(pts, Tc, img, nrm, sensor.fov_up_rad, sensor.fov_down_rad,
+                                              float(sensor.max_range), float(band))  # fmt: skip
+        if inliers < min_inliers:
+            return T0, inliers
+        try:
+            x = np.linalg.solve(AtA + 1e-6 * np.eye(6), -Atd)
+        except np.linalg.LinAlgError:
+            return T0, inliers
+        Tc = _exp(x[:3], x[3:]) @ Tc
+        if np.linalg.norm(Tc[:3, 3] - T0[:3, 3]) > max_step:
+            return T0, 0
+    return Tc, inliers
+
+
+def refine_pose_numpy(
     xyz: np.ndarray,
     T: np.ndarray,
     query_image: np.ndarray,
