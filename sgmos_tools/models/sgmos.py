@@ -94,23 +94,33 @@ class SGMOS(nn.Module):
             f = self.semantic(x)
         return f.reshape(B, S, *f.shape[1:])
 
-    def mos_input(self, ranges: torch.Tensor, rel_poses: torch.Tensor) -> torch.Tensor:
-        """The (B, 5 + 20 * S, H, W) input of the MOS module: [R0 normalised, F0, F1->0, ...]."""
+    def mos_input(
+        self, ranges: torch.Tensor, rel_poses: torch.Tensor, features: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """The (B, 5 + 20 * S, H, W) input of the MOS module: [R0 normalised, F0, F1->0, ...].
+
+        ``features`` (B, S, n_semantic, H, W): semantic features computed before (a sequence reuses the previous
+        scan's); by default they are computed here from ``ranges``.
+        """
         self._check(ranges, rel_poses)
         S = ranges.shape[1]
-        feats = self.semantic_features(ranges)
+        feats = self.semantic_features(ranges) if features is None else features
         parts = [self.normalise(ranges[:, 0]), feats[:, 0]]
         for k in range(1, S):
             prev = ranges[:, k]
             parts.append(asa(feats[:, k], prev[:, 1:4], prev[:, 0] > 0, rel_poses[:, k - 1], self.sensor))
         return torch.cat(parts, dim=1)
 
-    def forward_logits(self, ranges: torch.Tensor, rel_poses: torch.Tensor) -> torch.Tensor:
+    def forward_logits(
+        self, ranges: torch.Tensor, rel_poses: torch.Tensor, features: torch.Tensor | None = None
+    ) -> torch.Tensor:
         """MOS scores before the softmax, (B, 3, H, W) (for a numerically stable loss)."""
-        return self.mos.forward_logits(self.mos_input(ranges, rel_poses))
+        return self.mos.forward_logits(self.mos_input(ranges, rel_poses, features))
 
-    def forward(self, ranges: torch.Tensor, rel_poses: torch.Tensor) -> torch.Tensor:
-        return torch.softmax(self.forward_logits(ranges, rel_poses), dim=1)
+    def forward(
+        self, ranges: torch.Tensor, rel_poses: torch.Tensor, features: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        return torch.softmax(self.forward_logits(ranges, rel_poses, features), dim=1)
 
     def _check(self, ranges: torch.Tensor, rel_poses: torch.Tensor) -> None:
         H, W = self.sensor.H, self.sensor.W

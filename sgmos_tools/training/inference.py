@@ -15,7 +15,7 @@ from torch.utils.data import DataLoader, Dataset
 
 from ..labels import MOS_MOVING, MOS_STATIC
 from ..store import SequenceStore
-from .dataset import scan_inputs
+from .dataset import previous_index, scan_inputs
 
 
 class ScanInputs(Dataset):
@@ -27,10 +27,40 @@ class ScanInputs(Dataset):
     def __len__(self) -> int:
         return len(self.indices)
 
-    def __getitem__(self, i: int) -> tuple[int, torch.Tensor, torch.Tensor]:
+    def __getitem__(self, i: int) -> tuple[int, torch.Tensor, torch.Tensor, torch.Tensor]:
         t = self.indices[i]
         ranges, poses = scan_inputs(self.store, t, self.n_scans)
-        return t, torch.from_numpy(np.ascontiguousarray(ranges)), torch.from_numpy(poses.astype(np.float32))
+        scans = torch.tensor([previous_index(t, k) for k in range(self.n_scans)], dtype=torch.int64)
+        return t, torch.from_numpy(np.ascontiguousarray(ranges)), torch.from_numpy(poses.astype(np.float32)), scans
+
+
+class FeatureCache:
+    """Semantic features by scan index, for the scans a sequence will ask for again (the next scans' previous
+    ones); a scan's features depend on its range image only, so reusing them changes nothing but the time."""
+
+    def __init__(self, model: torch.nn.Module, keep: int) -> None:
+        self.model, self.keep = model, max(keep, 1)
+        self.features: dict[int, torch.Tensor] = {}
+
+    def batch(self, ranges: torch.Tensor, scans: torch.Tensor) -> torch.Tensor:
+        """(B, S, n_semantic, H, W) features of a batch; only scans not seen before go through the network."""
+        B, S = scans.shape
+        ids = scans.tolist()
+        new: dict[int, tuple[int, int]] = {}
+        for b in range(B):
+            for k in range(S):
+                if ids[b][k] not in self.features and ids[b][k] not in new:
+                    new[ids[b][k]] = (b, k)
+        if new:
+            images = torch.stack([ranges[b, k] for b, k in new.values()])[None]  # (1, n_new, 5, H, W)
+            feats = self.model.semantic_features(images)[0]
+            for j, i in enumerate(new):
+                self.features[i] = feats[j]
+        out = torch.stack([torch.stack([self.features[i] for i in row]) for row in ids])
+        newest = max(max(row) for row in ids)
+        for i in [i for i in self.features if i <= newest - self.keep]:  # scans no later sample will ask for
+            del self.features[i]
+        return out
 
 
 @dataclass
@@ -83,8 +113,13 @@ def predict_store(
     batch: int = 4,
     workers: int = 0,
     amp: bool = True,
+    reuse_features: bool = True,
 ) -> Iterator[PointPrediction]:
-    """Yield the per-point prediction of each chosen scan (all by default), in order, in batches of ``batch``."""
+    """Yield the per-point prediction of each chosen scan (all by default), in order, in batches of ``batch``.
+
+    With ``reuse_features`` each scan's semantic features are computed once and reused by the later scans that
+    take it as a previous scan (for consecutive scans about 1 / n_scans of the semantic work).
+    """
     device = torch.device(device)
     n_scans = int(getattr(model, "n_scans", 2))
     idx = list(range(len(store))) if indices is None else list(indices)
@@ -98,12 +133,13 @@ def predict_store(
     )
     was_training = model.training
     model.eval()
+    cache = FeatureCache(model, n_scans) if reuse_features and hasattr(model, "semantic_features") else None
     try:
-        for ts, ranges, poses in loader:
+        for ts, ranges, poses, scans in loader:
             ranges = ranges.to(device, non_blocking=True)
             poses = poses.to(device, non_blocking=True)
             with autocast(device, amp):
-                probs = model(ranges, poses)
+                probs = model(ranges, poses) if cache is None else model(ranges, poses, cache.batch(ranges, scans))
             probs = probs.float()
             for b, t in enumerate(ts.tolist()):
                 mos, prob = points_from_probs(store, t, probs[b], ranges[b, 0, 0])

@@ -1,0 +1,69 @@
+"""Network segment per-scan time with and without reusing the previous scan's semantic features, in one run.
+
+Both passes run `training.inference.predict_store` (the code path of `segment --model`) over the same store, one
+after the other and repeated (``--repeats``, alternating), on one torch thread; the figure is the best pass of each.
+
+    python benchmarks/bench_segment_reuse.py --store out/bench-reuse --seed 41 --frames 12            # demo model
+    python benchmarks/bench_segment_reuse.py --store out/bench-reuse --seed 41 --frames 12 --width 32 --sensor hdl64
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+import torch
+
+from sgmos_tools.models.checkpoint import load_checkpoint
+from sgmos_tools.models.sgmos import SGMOS
+from sgmos_tools.training.demo import demo_checkpoint
+from sgmos_tools.training.inference import predict_store
+from sgmos_tools.training.simdata import simulated_store
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--store", required=True)
+    ap.add_argument("--seed", type=int, default=41)
+    ap.add_argument("--frames", type=int, default=12)
+    ap.add_argument("--sensor", default="hdl64-512")
+    ap.add_argument("--width", type=int, default=0, help="0: the demo checkpoint; else a random SG-MOS this wide")
+    ap.add_argument("--batch", type=int, default=1)
+    ap.add_argument("--repeats", type=int, default=2)
+    a = ap.parse_args()
+    torch.set_num_threads(1)
+    store = simulated_store(a.store, seed=a.seed, frames=a.frames, sensor=a.sensor)
+    if a.width:
+        torch.manual_seed(0)
+        model = SGMOS(store.sensor, n_scans=2, width=a.width).eval()
+    else:
+        model, _ = load_checkpoint(demo_checkpoint())
+    best: dict[bool, float] = {}
+    labels: dict[bool, list[np.ndarray]] = {}
+    list(predict_store(model, store, [0, 1], batch=a.batch))  # warm-up
+    for _ in range(a.repeats):
+        for reuse in (False, True):
+            t0 = time.perf_counter()
+            preds = list(predict_store(model, store, batch=a.batch, reuse_features=reuse))
+            dt = (time.perf_counter() - t0) / len(store)
+            best[reuse] = min(best.get(reuse, np.inf), dt)
+            labels[reuse] = [p.mos for p in preds]
+    same = all(np.array_equal(x, y) for x, y in zip(labels[False], labels[True], strict=True))
+    out = {
+        "store": a.store,
+        "scans": len(store),
+        "sensor": store.sensor.name,
+        "model": f"random width {a.width}" if a.width else "demo checkpoint (width 8)",
+        "batch": a.batch,
+        "s_per_scan_recompute": round(best[False], 4),
+        "s_per_scan_reuse": round(best[True], 4),
+        "ratio": round(best[True] / best[False], 3),
+        "labels_identical": same,
+    }
+    print(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
