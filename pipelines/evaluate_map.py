@@ -25,6 +25,8 @@ from sgmos_tools.store import SequenceStore, open_store
 from .build_map import meta_path
 from .progress import NullProgress, Progress
 
+STATIC_CACHE_BYTES = 1 << 30  # static ground-truth points kept between the two passes (float64 world frame)
+
 
 def read_map_meta(map_path: str | Path) -> dict[str, Any] | None:
     """The build-map metadata beside a map, or None (a map made elsewhere)."""
@@ -68,16 +70,30 @@ def evaluate_map(
     hi = max_range if max_range is not None else np.inf
 
     scorer = MapScorer(map_xyz, radius, voxel=float(meta.get("voxel") or 0.0))
+    # the second pass needs every scan's static points again: keep them from the first pass while they fit in
+    # STATIC_CACHE_BYTES (a short sequence), else read and transform them again
+    cache: dict[int, np.ndarray] | None = {}
+    cached = 0
     with progress.task("evaluate-map", total=len(sel)) as bar:
         for i in sel:
-            scorer.add(*_gt_scan(store, i, lo, hi))
+            world, dynamic = _gt_scan(store, i, lo, hi)
+            scorer.add(world, dynamic)
+            if cache is not None:
+                cache[i] = world[~dynamic]
+                cached += cache[i].nbytes
+                if cached > STATIC_CACHE_BYTES:
+                    cache = None
             bar.advance()
 
     if scorer.needs_second_pass:  # static distances of the few map points near a dynamic point
         with progress.task("evaluate-map (ghosts)", total=len(sel)) as bar:
             for i in sel:
-                world, dynamic = _gt_scan(store, i, lo, hi)
-                scorer.add_static(world[~dynamic])
+                if cache is not None:
+                    static = cache.pop(i)
+                else:
+                    world, dynamic = _gt_scan(store, i, lo, hi)
+                    static = world[~dynamic]
+                scorer.add_static(static)
                 bar.advance()
     scores = scorer.result()
     extent = (map_xyz.max(axis=0) - map_xyz.min(axis=0)).round(3).tolist() if map_xyz.shape[0] else [0, 0, 0]
