@@ -37,7 +37,7 @@ PosesOpt = Annotated[
     ),
 ]
 SequenceOpt = Annotated[
-    list[str] | None, typer.Option("--sequence", help="Sequence of a KITTI dataset root (repeatable).")
+    list[str] | None, typer.Option("--sequence", help="Sequence of a KITTI dataset root (repeatable; all: every one).")
 ]
 TopicOpt = Annotated[str | None, typer.Option(help="PointCloud2 topic of a log (default: the only one).")]
 PosesTopicOpt = Annotated[
@@ -83,3 +83,27 @@ def guarded(fn: F) -> F:
             raise fail("interrupted; run the same command again to resume", 130) from None
 
     return wrapper  # type: ignore[return-value]
+
+
+ExecutorOpt = Annotated[
+    str,
+    typer.Option("--executor", help="Where tasks run: serial (here), processes (a local pool) or ray (a Ray cluster)."),
+]
+RayAddressOpt = Annotated[
+    str | None,
+    typer.Option("--ray-address", help="Join this Ray cluster ('auto': the local one); default: start a local Ray."),
+]
+MaxRetriesOpt = Annotated[int, typer.Option("--max-retries", help="Runs of a task again after its worker died.")]
+GpusPerTaskOpt = Annotated[
+    float, typer.Option("--gpus-per-task", help="GPUs each network task asks Ray for (fractions share a GPU).")
+]
+ChunkOpt = Annotated[
+    int | None, typer.Option("--chunk", help="Scans per segment task (default: 100 off serial, else all).")
+]
+
+
+def open_executor(kind: str, ray_address: str | None, max_retries: int, gpus_per_task: float) -> Any:
+    """The pipelines' executor for the shared options (close it when done)."""
+    from sgmos_tools.pipelines.executor import make_executor
+
+    return make_executor(kind, ray_address=ray_address, max_retries=max_retries, gpus_per_task=gpus_per_task)

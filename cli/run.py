@@ -9,18 +9,24 @@ from typing import Annotated
 import typer
 
 from .common import (
+    ChunkOpt,
     DeviceOpt,
+    ExecutorOpt,
     ForceOpt,
     FramesOpt,
+    GpusPerTaskOpt,
     JsonOpt,
+    MaxRetriesOpt,
     PosesOpt,
     PosesTopicOpt,
     QuietOpt,
+    RayAddressOpt,
     SensorOpt,
     SequenceOpt,
     TopicOpt,
     WorkersOpt,
     guarded,
+    open_executor,
     stderr_console,
     stdout_console,
 )
@@ -57,6 +63,11 @@ def run(
     force: ForceOpt = False,
     json_out: JsonOpt = False,
     quiet: QuietOpt = False,
+    executor: ExecutorOpt = "serial",
+    ray_address: RayAddressOpt = None,
+    max_retries: MaxRetriesOpt = 2,
+    gpus_per_task: GpusPerTaskOpt = 0.0,
+    chunk: ChunkOpt = None,
 ) -> None:
     """Preprocess, estimate poses, label moving points and build the static map; reruns resume.
 
@@ -64,6 +75,7 @@ def run(
 
       sgmos-tools run drive.mcap --sensor os1-64 --out runs/drive
       sgmos-tools run data/semantickitti --sequence 08 --model sgmos.pt --out runs/08
+      sgmos-tools run data/semantickitti --sequence all --executor ray --out runs/kitti
     """
     from sgmos_tools.pipelines.progress import RichProgress
     from sgmos_tools.pipelines.run import run_all
@@ -71,25 +83,32 @@ def run(
     from sgmos_tools.detect import parse_overrides
 
     console = stderr_console()
-    result = run_all(
-        input,
-        out,
-        model=model,
-        sensor=sensor,
-        poses=poses,
-        sequences=sequence,
-        topic=topic,
-        poses_topic=poses_topic,
-        frames=frames,
-        workers=workers,
-        voxel=voxel,
-        dilate=dilate,
-        map=not no_map,
-        device=device,
-        force=force,
-        progress=RichProgress(console, disable=quiet or json_out),
-        geometric=parse_overrides(geo),
-    )
+    geometric = parse_overrides(geo)
+    ex = open_executor(executor, ray_address, max_retries, gpus_per_task)
+    try:
+        result = run_all(
+            input,
+            out,
+            model=model,
+            sensor=sensor,
+            poses=poses,
+            sequences=sequence,
+            topic=topic,
+            poses_topic=poses_topic,
+            frames=frames,
+            workers=workers,
+            voxel=voxel,
+            dilate=dilate,
+            map=not no_map,
+            device=device,
+            force=force,
+            progress=RichProgress(console, disable=quiet or json_out),
+            geometric=geometric,
+            executor=ex,
+            chunk=chunk,
+        )
+    finally:
+        ex.close()
     if json_out:
         typer.echo(json.dumps(result.as_dict(), indent=1))
         return

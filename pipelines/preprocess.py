@@ -21,6 +21,7 @@ from sgmos_tools.projection import project
 from sgmos_tools.sensors import Sensor
 from sgmos_tools.store import ScanRecord, SequenceStore, StoreWriter
 
+from .executor import Executor, SerialExecutor, Task
 from .progress import NullProgress, Progress
 
 
@@ -231,36 +232,43 @@ def preprocess_input(
     report_drift: bool = False,
     drift_uncorrected: bool = False,
     progress: Progress | None = None,
+    executor: Executor | None = None,
 ) -> list[PreprocessResult]:
-    """Preprocess every sequence an input path holds; several sequences go to ``out/<sequence>``."""
+    """Preprocess every sequence an input path holds; several sequences go to ``out/<sequence>``.
+
+    One task per sequence or log (odometry is sequential within one), run by ``executor`` (default: here).
+    """
     from sgmos_tools.io.detect import open_sources
     from sgmos_tools.sensors import get_sensor
 
     sensor_obj = get_sensor(sensor)
-    sources = open_sources(
-        Path(input),
-        sequences=sequences,
-        topic=topic,
-        frames=parse_slice(frames),
-        time_source=time_source,
-        poses_topic=poses_topic,
-    )
+    open_kw = {"topic": topic, "frames": frames, "time_source": time_source, "poses_topic": poses_topic}
+    sources = open_sources(Path(input), sequences=sequences, **{**open_kw, "frames": parse_slice(frames)})
     if poses_topic is not None and poses == "auto":
         poses = "dataset"  # the log source serves the topic's poses as its dataset poses
-    results = []
+    opts = {"poses": poses, "force": force, "workers": workers, "report_drift": report_drift,
+            "drift_uncorrected": drift_uncorrected}  # fmt: skip
+    tasks = []
     for src in sources:
-        target = Path(out) if len(sources) == 1 else Path(out) / getattr(src, "sequence", src.path.stem)
-        results.append(
-            preprocess_source(
-                src,
-                target,
-                sensor_obj,
-                poses=poses,
-                force=force,
-                workers=workers,
-                report_drift=report_drift,
-                drift_uncorrected=drift_uncorrected,
-                progress=progress,
-            )
-        )
-    return results
+        name = getattr(src, "sequence", src.path.stem)
+        target = Path(out) if len(sources) == 1 else Path(out) / name
+        seq = name if sequences else None  # the task reopens just this sequence of a dataset root
+        tasks.append(Task(f"preprocess {name}", preprocess_one, (Path(input), seq, target, sensor_obj, open_kw, opts)))
+    return (executor or SerialExecutor()).map(tasks, "preprocess", progress)
+
+
+def preprocess_one(
+    input: Path,
+    sequence: str | None,
+    target: Path,
+    sensor: Sensor,
+    open_kw: dict[str, Any],
+    opts: dict[str, Any],
+    progress: Progress | None = None,
+) -> PreprocessResult:
+    """The task: open one sequence (of a dataset root) or the log at ``input`` and preprocess it to ``target``."""
+    from sgmos_tools.io.detect import open_sources
+
+    kw = {**open_kw, "frames": parse_slice(open_kw.get("frames"))}
+    (src,) = open_sources(input, sequences=[sequence] if sequence is not None else None, **kw)
+    return preprocess_source(src, target, sensor, progress=progress, **opts)

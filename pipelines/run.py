@@ -17,6 +17,7 @@ from sgmos_tools.errors import ConfigError
 from sgmos_tools.io.detect import guess_kind
 from sgmos_tools.store import SequenceStore, open_store
 
+from .executor import Executor, SerialExecutor, Task, default_chunk
 from .progress import NullProgress, Progress
 
 R = TypeVar("R")
@@ -97,7 +98,7 @@ def _timed(fn: Callable[[], R]) -> tuple[R, float]:
 
 
 def _stores(
-    input: Path, out: Path, preprocess_kw: dict[str, Any], force: bool, progress: Progress
+    input: Path, out: Path, preprocess_kw: dict[str, Any], force: bool, progress: Progress, executor: Executor
 ) -> tuple[list[SequenceStore], float, list[str]]:
     """Stage 1 (projection and poses): the input's stores; an input that already is a store is used as it is."""
     if guess_kind(input) == "store":
@@ -105,45 +106,50 @@ def _stores(
     from .preprocess import preprocess_input
 
     results, sec = _timed(
-        lambda: preprocess_input(input, out / "store", force=force, progress=progress, **preprocess_kw)
+        lambda: preprocess_input(
+            input, out / "store", force=force, progress=progress, executor=executor, **preprocess_kw
+        )
     )
     warnings = [w for r in results for w in r.warnings]
-    return [r.store for r in results], sec, warnings
+    return [open_store(r.store.root) for r in results], sec, warnings
 
 
-def _segment(
+def _segment_tasks(
     store: SequenceStore,
     *,
     model: Path | None,
     device: str,
     batch: int,
     force: bool,
-    progress: Progress,
     geometric: dict[str, Any],
-) -> Any:
+    chunk: int | None,
+) -> tuple[Path, int, list[Task]]:
+    """(predictions folder, points of the scans an earlier run labelled, tasks) of one store."""
     if model is None:
-        from .segment_geometric import segment_geometric
+        from .segment_geometric import geometric_tasks
 
-        return segment_geometric(store, None, force=force, progress=progress, **geometric)
-    from .segment import segment_store
+        out, tasks = geometric_tasks(store, None, force=force, chunk=chunk, **geometric)
+        return out, 0, tasks
+    from .segment import network_tasks
 
-    return segment_store(
-        store,
-        store.predictions_dir,
-        model_path=Path(model),
-        device=device,
-        batch=batch,
-        force=force,
-        progress=progress,
-        save_prob=True,
-    )
+    out, done, tasks = network_tasks(store, store.predictions_dir, model_path=model, device=device, batch=batch,
+                                     force=force, save_prob=True, chunk=chunk)  # fmt: skip
+    return out, len(done), tasks
 
 
-def _build_map(store: SequenceStore, path: Path, *, voxel: float, dilate: float, progress: Progress) -> Any:
-    """build-map on the fresh predictions, moving points dropped."""
-    from .build_map import build_map
+def _done_counts(store: SequenceStore, out: Path, tasks: list[Task]) -> tuple[int, int]:
+    """(moving, points) of the scans no task covers (labelled by an earlier network run)."""
+    from sgmos_tools.io.predictions import read_prediction
+    from sgmos_tools.labels import PRED_MOVING
 
-    return build_map(store, path, labels="predictions", voxel=voxel, drop_moving=True, dilate=dilate, progress=progress)
+    covered = {t for task in tasks for t in task.args[3]}
+    moving = total = 0
+    for t in range(len(store)):
+        if t not in covered:
+            n = store.num_points(t)
+            moving += int((read_prediction(out, store.names[t], expected=n) == PRED_MOVING).sum())
+            total += n
+    return moving, total
 
 
 def run_all(
@@ -166,54 +172,86 @@ def run_all(
     force: bool = False,
     progress: Progress | None = None,
     geometric: dict[str, Any] | None = None,
+    executor: Executor | None = None,
+    chunk: int | None = None,
 ) -> RunResult:
-    """preprocess (projection + poses) -> segment -> build-map for every sequence of ``input`` into ``out``."""
+    """preprocess (projection + poses) -> segment -> build-map for every sequence of ``input`` into ``out``.
+
+    Each stage is a list of tasks (preprocess and build-map one per sequence, segment one per ``chunk`` scans)
+    that ``executor`` runs (default: here, in order); stages follow each other, so every task reads finished
+    stores from the filesystem.
+    """
+    from .build_map import build_map
+
     progress = progress or NullProgress()
+    executor = executor or SerialExecutor()
     if voxel < 0:
         raise ConfigError("--voxel must be >= 0")
     t0 = time.perf_counter()
     input, out = Path(input), Path(out)
     pre_kw = dict(sensor=sensor, poses=poses, sequences=sequences, topic=topic, poses_topic=poses_topic)
     pre_kw |= dict(frames=frames, workers=workers)
-    stores, pre_sec, warnings = _stores(input, out, pre_kw, force, progress)
-    runs: list[SequenceRun] = []
-    totals = {"preprocess": pre_sec, "segment": 0.0, "build-map": 0.0}
+    stores, pre_sec, warnings = _stores(input, out, pre_kw, force, progress, executor)
     method = "geometric" if model is None else "network"
-    for store in stores:
-        seg, seg_sec = _timed(
-            lambda s=store: _segment(
-                s, model=None if model is None else Path(model), device=device, batch=batch, force=force,
-                progress=progress, geometric=geometric or {},
-            )
-        )  # fmt: skip
-        map_path = map_points = None
-        map_sec = 0.0
-        extra: list[Path] = []
-        if map:
-            map_path = out / ("map.ply" if len(stores) == 1 else f"{store.root.name}-map.ply")
-            res, map_sec = _timed(
-                lambda s=store, p=map_path: _build_map(s, p, voxel=voxel, dilate=dilate, progress=progress)
-            )
-            map_path, map_points = Path(res.out), int(res.map_points)
-            extra = [Path(res.meta)] if getattr(res, "meta", None) else []
+    chunk = default_chunk(executor, chunk)
+
+    # stage 2: labels, every store's tasks in one list so that the executor spreads them all
+    seg_t0 = time.perf_counter()
+    plans = [
+        _segment_tasks(s, model=None if model is None else Path(model), device=device, batch=batch, force=force,
+                       geometric=geometric or {}, chunk=chunk)
+        for s in stores
+    ]  # fmt: skip
+    all_tasks = [t for _, _, tasks in plans for t in tasks]
+    counts = executor.map(all_tasks, "segment", progress)
+    seconds = executor.last_seconds
+    seg_sec = time.perf_counter() - seg_t0
+
+    # stage 3: one map per store
+    map_paths = [out / ("map.ply" if len(stores) == 1 else f"{s.root.name}-map.ply") for s in stores]
+    maps: list[Any] = [None] * len(stores)
+    map_seconds = [0.0] * len(stores)
+    map_sec = 0.0
+    if map:
+        map_t0 = time.perf_counter()
+        map_tasks = [
+            Task(f"build-map {s.root.name}", build_map, (s.root, p),
+                 {"labels": "predictions", "voxel": voxel, "drop_moving": True, "dilate": dilate})
+            for s, p in zip(stores, map_paths, strict=True)
+        ]  # fmt: skip
+        maps = executor.map(map_tasks, "build-map", progress)
+        map_seconds = executor.last_seconds
+        map_sec = time.perf_counter() - map_t0
+
+    runs: list[SequenceRun] = []
+    k = 0
+    for i, (store, (pred, n_done, tasks)) in enumerate(zip(stores, plans, strict=True)):
+        mine = counts[k : k + len(tasks)]
+        mine_sec = sum(seconds[k : k + len(tasks)])
+        k += len(tasks)
+        moving, total = (0, 0) if model is None else _done_counts(store, pred, tasks)
+        moving += sum(c[0] for c in mine)
+        total += sum(c[1] for c in mine)
+        resumed = n_done + sum(c[2] for c in mine)
+        res = maps[i]
+        if res is not None:
             warnings += list(getattr(res, "warnings", []))
-        stages = {"preprocess": pre_sec / len(stores), "segment": seg_sec, "build-map": map_sec}
-        totals["segment"] += seg_sec
-        totals["build-map"] += map_sec
         runs.append(
             SequenceRun(
                 name=input.stem if len(stores) == 1 and store.root != input else store.root.name,
                 store=store.root,
                 scans=len(store),
-                points=int(seg.total_points),
-                moving_points=int(seg.moving_points),
-                predictions=Path(seg.out_dir),
-                map_path=map_path,
-                map_points=map_points,
+                points=int(total),
+                moving_points=int(moving),
+                predictions=pred,
+                map_path=None if res is None else Path(res.out),
+                map_points=None if res is None else int(res.map_points),
                 method=method,
-                resumed_scans=int(seg.skipped),
-                stage_seconds=stages,
-                extra_files=extra,
+                resumed_scans=int(resumed),
+                # each task's own seconds (their sum exceeds the stage's wall time when tasks ran in parallel)
+                stage_seconds={"preprocess": pre_sec / len(stores), "segment": mine_sec, "build-map": map_seconds[i]},
+                extra_files=[Path(res.meta)] if res is not None and getattr(res, "meta", None) else [],
             )
         )
+    totals = {"preprocess": pre_sec, "segment": seg_sec, "build-map": map_sec}
     return RunResult(out, runs, time.perf_counter() - t0, totals, warnings)

@@ -16,6 +16,7 @@ from sgmos_tools.io.predictions import is_predicted, prepare_predictions_dir, re
 from sgmos_tools.labels import MOS_MOVING, PRED_MOVING
 from sgmos_tools.store import SequenceStore, open_store
 
+from .executor import Executor, SerialExecutor, Task, default_chunk
 from .progress import NullProgress, Progress
 
 METHOD_NETWORK = "network"
@@ -66,6 +67,83 @@ def _check_sensor(store: SequenceStore, model: Any, model_path: Path) -> None:
         )
 
 
+def network_tasks(
+    store: SequenceStore,
+    out_dir: str | Path | None,
+    *,
+    model_path: str | Path,
+    device: str = "auto",
+    batch: int = 4,
+    workers: int = 0,
+    force: bool = False,
+    save_prob: bool = False,
+    chunk: int | None = None,
+) -> tuple[Path, list[int], list[Task]]:
+    """Check the checkpoint against the store and prepare the predictions folder (here, once); then one GPU task
+    per ``chunk`` scans still to predict. Returns (folder, scans already done, tasks)."""
+    from sgmos_tools.models.checkpoint import file_sha256, load_checkpoint
+    from sgmos_tools.training.demo import resolve_model
+
+    if batch < 1:
+        raise ConfigError("--batch must be at least 1")
+    model_path = resolve_model(model_path)
+    model, meta = load_checkpoint(model_path, device="cpu")
+    _check_sensor(store, model, model_path)
+    out = Path(out_dir) if out_dir is not None else store.predictions_dir
+    params = network_meta(store, meta, file_sha256(model_path))
+    params["save_prob"] = bool(save_prob)
+    prepare_predictions_dir(out, params, force=force)
+    todo = [t for t, name in enumerate(store.names) if not is_predicted(out, name)]
+    pending = set(todo)
+    done = [t for t in range(len(store)) if t not in pending]
+    size = len(todo) if chunk is None else chunk
+    parts = [todo[i : i + max(size, 1)] for i in range(0, len(todo), max(size, 1))]
+    kw = {"device": device, "batch": batch, "workers": workers, "save_prob": save_prob}
+    tasks = [
+        Task(
+            f"segment {store.root.name} {p[0]}:{p[-1] + 1}",
+            predict_scans,
+            (store.root, out, model_path, p),
+            kw,
+            gpu=True,
+        )
+        for p in parts
+    ]
+    return out, done, tasks
+
+
+def predict_scans(
+    store: SequenceStore | str | Path,
+    out: Path,
+    model_path: Path,
+    scans: list[int],
+    *,
+    device: str = "auto",
+    batch: int = 4,
+    workers: int = 0,
+    save_prob: bool = False,
+    progress: Progress | None = None,
+) -> tuple[int, int, int]:
+    """The task: predict ``scans`` of ``store`` into ``out`` (prepared already); (moving points, points, 0)."""
+    from sgmos_tools.models.checkpoint import load_checkpoint
+    from sgmos_tools.training.distributed import resolve_device
+    from sgmos_tools.training.inference import predict_store
+
+    progress = progress or NullProgress()
+    if not isinstance(store, SequenceStore):
+        store = open_store(store)
+    dev = resolve_device(device)
+    model, _ = load_checkpoint(model_path, device=dev)
+    moving = total = 0
+    with progress.task("segment (network)", total=len(scans)) as bar:
+        for p in predict_store(model, store, scans, device=dev, batch=batch, workers=workers):
+            write_prediction(out, store.names[p.t], p.mos, p.moving_prob if save_prob else None)
+            moving += int(np.count_nonzero(p.mos == MOS_MOVING))
+            total += p.mos.size
+            bar.advance()
+    return moving, total, 0
+
+
 def segment_store(
     store: SequenceStore | str | Path,
     out_dir: str | Path | None = None,
@@ -77,44 +155,28 @@ def segment_store(
     force: bool = False,
     progress: Progress | None = None,
     save_prob: bool = False,
+    executor: Executor | None = None,
+    chunk: int | None = None,
 ) -> SegmentResult:
     """Run the SG-MOS checkpoint over every scan not yet predicted and write one .label per scan into ``out_dir``
-    (default: the store's predictions/); with ``save_prob`` also NNNNNN.prob.npy (moving probability, float16)."""
-    from sgmos_tools.models.checkpoint import file_sha256, load_checkpoint
-    from sgmos_tools.training.demo import resolve_model
-    from sgmos_tools.training.distributed import resolve_device
-    from sgmos_tools.training.inference import predict_store
-
+    (default: the store's predictions/); with ``save_prob`` also NNNNNN.prob.npy (moving probability, float16).
+    The scans go to ``executor`` (default: this process) in GPU tasks of ``chunk`` scans."""
     progress = progress or NullProgress()
+    executor = executor or SerialExecutor()
     t0 = time.perf_counter()
     if not isinstance(store, SequenceStore):
         store = open_store(store)
-    if batch < 1:
-        raise ConfigError("--batch must be at least 1")
-    model_path = resolve_model(model_path)
-    dev = resolve_device(device)
-    model, meta = load_checkpoint(model_path, device=dev)
-    _check_sensor(store, model, model_path)
-    out = Path(out_dir) if out_dir is not None else store.predictions_dir
-    params = network_meta(store, meta, file_sha256(model_path))
-    params["save_prob"] = bool(save_prob)
-    prepare_predictions_dir(out, params, force=force)
-
-    todo = [t for t, name in enumerate(store.names) if not is_predicted(out, name)]
-    pending = set(todo)
-    done = [t for t in range(len(store)) if t not in pending]
+    out, done, tasks = network_tasks(store, out_dir, model_path=model_path, device=device, batch=batch,
+                                     workers=workers, force=force, save_prob=save_prob,
+                                     chunk=default_chunk(executor, chunk))  # fmt: skip
     moving = total = 0
     for t in done:
         n = store.num_points(t)
         moving += int(np.count_nonzero(read_prediction(out, store.names[t], expected=n) == PRED_MOVING))
         total += n
-    with progress.task("segment (network)", total=len(store)) as bar:
-        bar.advance(len(done))
-        for p in predict_store(model, store, todo, device=dev, batch=batch, workers=workers):
-            write_prediction(out, store.names[p.t], p.mos, p.moving_prob if save_prob else None)
-            moving += int(np.count_nonzero(p.mos == MOS_MOVING))
-            total += p.mos.size
-            bar.advance()
+    counts = executor.map(tasks, "segment (network)", progress)
+    moving += sum(c[0] for c in counts)
+    total += sum(c[1] for c in counts)
     return SegmentResult(len(store), moving, total, len(done), time.perf_counter() - t0, out)
 
 
@@ -130,6 +192,8 @@ def segment(
     force: bool = False,
     save_prob: bool = False,
     progress: Progress | None = None,
+    executor: Executor | None = None,
+    chunk: int | None = None,
 ) -> SegmentResult:
     """Either method behind one call: network when a checkpoint is given (or asked for), else geometric."""
     method = method or (METHOD_NETWORK if model_path is not None else METHOD_GEOMETRIC)
@@ -146,6 +210,8 @@ def segment(
             force=force,
             progress=progress,
             save_prob=save_prob,
+            executor=executor,
+            chunk=chunk,
         )
     if method != METHOD_GEOMETRIC:
         raise ConfigError(f"--method must be network or geometric, got {method!r}")
@@ -153,4 +219,4 @@ def segment(
         raise ConfigError("--model is used by --method network only")
     from .segment_geometric import segment_geometric  # numba-heavy: imported only when used
 
-    return segment_geometric(store, out_dir, force=force, progress=progress)
+    return segment_geometric(store, out_dir, force=force, progress=progress, executor=executor, chunk=chunk)

@@ -19,6 +19,7 @@ from sgmos_tools.io.predictions import is_predicted, prepare_predictions_dir, re
 from sgmos_tools.labels import PRED_MOVING
 from sgmos_tools.store import SequenceStore, open_store
 
+from .executor import Executor, SerialExecutor, Task, chunks, default_chunk, fault_point
 from .progress import NullProgress, Progress
 
 try:  # the TRAIN helper's result type, shared by both segmentation methods
@@ -52,27 +53,25 @@ def geometric_meta(store: SequenceStore, params: GeometricParams) -> dict[str, A
     }
 
 
-def segment_geometric(
+def label_scans(
     store: SequenceStore | str | Path,
-    out_dir: str | Path | None = None,
-    *,
-    force: bool = False,
+    out: str | Path,
+    params: dict[str, Any],
+    scans: range | None = None,
     progress: Progress | None = None,
-    **params: Any,
-) -> SegmentResult:
-    """Label every scan of ``store`` moving/static with the visibility test; ``params`` override GeometricParams."""
+) -> tuple[int, int, int]:
+    """The task: label scans ``scans`` (default all) of ``store`` into ``out`` (prepared already); the neighbours
+    outside the range are read as evidence, never written. Returns (moving points, points, scans skipped)."""
     progress = progress or NullProgress()
-    t0 = time.perf_counter()
     if not isinstance(store, SequenceStore):
         store = open_store(store)
-    gp = GeometricParams.from_kwargs(**params)
-    out = Path(out_dir) if out_dir is not None else store.predictions_dir
-    prepare_predictions_dir(out, geometric_meta(store, gp), force=force)
-    detector = GeometricDetector(store, gp)
+    out = Path(out)
+    scans = range(len(store)) if scans is None else scans
+    detector = GeometricDetector(store, GeometricParams.from_kwargs(**params))
     moving = total = skipped = 0
-    with progress.task("segment (geometric)", total=len(store)) as bar:
-        for t, name in enumerate(store.names):
-            n = store.num_points(t)
+    with progress.task("segment (geometric)", total=len(scans)) as bar:
+        for t in scans:
+            name, n = store.names[t], store.num_points(t)
             if is_predicted(out, name):
                 moving += int(np.count_nonzero(read_prediction(out, name, expected=n) == PRED_MOVING))
                 skipped += 1
@@ -80,13 +79,52 @@ def segment_geometric(
                 det = detector.detect(t)
                 write_prediction(out, name, det.mos, det.prob)
                 moving += int(np.count_nonzero(det.moving))
+                fault_point(f"labelled {store.root.name} {name}")
             total += n
             bar.advance()
+    return moving, total, skipped
+
+
+def geometric_tasks(
+    store: SequenceStore, out_dir: str | Path | None, *, force: bool, chunk: int | None, **params: Any
+) -> tuple[Path, list[Task]]:
+    """Prepare the predictions folder (here, once) and cut the sequence into tasks of ``chunk`` scans."""
+    gp = GeometricParams.from_kwargs(**params)
+    out = Path(out_dir) if out_dir is not None else store.predictions_dir
+    prepare_predictions_dir(out, geometric_meta(store, gp), force=force)
+    tasks = [
+        Task(f"segment {store.root.name} {r.start}:{r.stop}", label_scans, (store.root, out, params, r))
+        for r in chunks(len(store), chunk)
+    ]
+    return out, tasks
+
+
+def segment_geometric(
+    store: SequenceStore | str | Path,
+    out_dir: str | Path | None = None,
+    *,
+    force: bool = False,
+    progress: Progress | None = None,
+    executor: Executor | None = None,
+    chunk: int | None = None,
+    **params: Any,
+) -> SegmentResult:
+    """Label every scan of ``store`` moving/static with the visibility test; ``params`` override GeometricParams.
+
+    The scans go to ``executor`` (default: this process) in tasks of ``chunk`` scans.
+    """
+    progress = progress or NullProgress()
+    executor = executor or SerialExecutor()
+    t0 = time.perf_counter()
+    if not isinstance(store, SequenceStore):
+        store = open_store(store)
+    out, tasks = geometric_tasks(store, out_dir, force=force, chunk=default_chunk(executor, chunk), **params)
+    counts = executor.map(tasks, "segment (geometric)", progress)
     return SegmentResult(
         scans=len(store),
-        moving_points=moving,
-        total_points=total,
-        skipped=skipped,
+        moving_points=sum(c[0] for c in counts),
+        total_points=sum(c[1] for c in counts),
+        skipped=sum(c[2] for c in counts),
         seconds=time.perf_counter() - t0,
         out_dir=out,
     )

@@ -28,3 +28,7 @@ class StoreError(InputError):
 
 class CheckpointError(InputError):
     """A checkpoint is unreadable, untrusted, of an unknown version or missing keys."""
+
+
+class TaskError(SgmosError):
+    """A task of a distributed run kept failing (its worker died) after every retry allowed."""

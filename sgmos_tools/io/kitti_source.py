@@ -133,6 +133,8 @@ def resolve_kitti(path: Path, sequences: list[str] | None) -> list[Path]:
     available = [p.name for p in available_sequences(path)]
     if not available:
         raise InputError(path, "no KITTI sequence found (expected velodyne/ or sequences/NN/velodyne/)")
+    if sequences == ["all"]:  # every sequence of the root (a dataset-scale run)
+        return [seq_root / name for name in available]
     if not sequences:
         if len(available) == 1:
             return [seq_root / available[0]]
