@@ -7,7 +7,18 @@ from typing import Annotated
 
 import typer
 
-from .common import FramesOpt, JsonOpt, QuietOpt, StoreArg, guarded, stderr_console
+from .common import (
+    ExecutorOpt,
+    FramesOpt,
+    JsonOpt,
+    MaxRetriesOpt,
+    QuietOpt,
+    RayAddressOpt,
+    StoreArg,
+    guarded,
+    open_executor,
+    stderr_console,
+)
 
 
 @guarded
@@ -57,6 +68,9 @@ def build_map(
     ] = None,
     json: JsonOpt = False,
     quiet: QuietOpt = False,
+    executor: ExecutorOpt = "serial",
+    ray_address: RayAddressOpt = None,
+    max_retries: MaxRetriesOpt = 2,
 ) -> None:
     """Move every scan into the world frame by its pose, drop the moving points, and write a voxelised map.
 
@@ -67,27 +81,35 @@ def build_map(
       sgmos-tools build-map stores/08 --drop-moving --dilate 0.2 --vote 0.5 --dynamic-out removed.pcd
     """
     from sgmos_tools.pipelines.build_map import build_map as run
+    from sgmos_tools.pipelines.executor import run_one
     from sgmos_tools.pipelines.progress import RichProgress
 
     console = stderr_console()
-    r = run(
-        store,
-        out,
-        labels=labels,
-        voxel=voxel,
-        drop_moving=drop_moving,
-        min_range=min_range,
-        max_range=max_range,
-        frames=frames,
-        dynamic_out=dynamic_out,
-        dilate=dilate,
-        movable_only=movable_only,
-        semantics=semantics,
-        vote=vote,
-        vote_voxel=vote_voxel,
-        preview=preview,
-        progress=RichProgress(console, disable=quiet or json),
-    )
+    ex = open_executor(executor, ray_address, max_retries, 0.0)
+    try:
+        r = run_one(
+            ex,
+            "build-map",
+            run,
+            store,
+            out,
+            labels=labels,
+            voxel=voxel,
+            drop_moving=drop_moving,
+            min_range=min_range,
+            max_range=max_range,
+            frames=frames,
+            dynamic_out=dynamic_out,
+            dilate=dilate,
+            movable_only=movable_only,
+            semantics=semantics,
+            vote=vote,
+            vote_voxel=vote_voxel,
+            preview=preview,
+            progress=RichProgress(console, disable=quiet or json),
+        )
+    finally:
+        ex.close()
     if json:
         import json as _json
 

@@ -8,7 +8,17 @@ from typing import Annotated
 
 import typer
 
-from .common import JsonOpt, QuietOpt, guarded, stderr_console, stdout_console
+from .common import (
+    ExecutorOpt,
+    JsonOpt,
+    MaxRetriesOpt,
+    QuietOpt,
+    RayAddressOpt,
+    guarded,
+    open_executor,
+    stderr_console,
+    stdout_console,
+)
 
 
 def _pct(x: float | None) -> str:
@@ -25,6 +35,9 @@ def evaluate(
     ],
     json_out: JsonOpt = False,
     quiet: QuietOpt = False,
+    executor: ExecutorOpt = "serial",
+    ray_address: RayAddressOpt = None,
+    max_retries: MaxRetriesOpt = 2,
 ) -> None:
     """Moving IoU, precision and recall per sequence and overall, from one confusion matrix over all scans.
 
@@ -36,9 +49,15 @@ def evaluate(
       sgmos-tools evaluate runs/preds/sequences --gt data/semantickitti/sequences --json
     """
     from sgmos_tools.pipelines.evaluate import evaluate_predictions
+    from sgmos_tools.pipelines.executor import run_one
     from sgmos_tools.pipelines.progress import RichProgress
 
-    result = evaluate_predictions(pred, gt, progress=RichProgress(stderr_console(), disable=quiet or json_out))
+    ex = open_executor(executor, ray_address, max_retries, 0.0)
+    try:
+        progress = RichProgress(stderr_console(), disable=quiet or json_out)
+        result = run_one(ex, "evaluate", evaluate_predictions, pred, gt, progress=progress)
+    finally:
+        ex.close()
     if json_out:
         typer.echo(json.dumps(result.as_dict(), indent=1))
         return

@@ -7,7 +7,17 @@ from typing import Annotated
 
 import typer
 
-from .common import JsonOpt, QuietOpt, guarded, stderr_console, stdout_console
+from .common import (
+    ExecutorOpt,
+    JsonOpt,
+    MaxRetriesOpt,
+    QuietOpt,
+    RayAddressOpt,
+    guarded,
+    open_executor,
+    stderr_console,
+    stdout_console,
+)
 
 
 @guarded
@@ -26,6 +36,9 @@ def evaluate_map(
     radius: Annotated[float, typer.Option(help="A GT point is kept when the map has a point this near (m).")] = 0.05,
     json: JsonOpt = False,
     quiet: QuietOpt = False,
+    executor: ExecutorOpt = "serial",
+    ray_address: RayAddressOpt = None,
+    max_retries: MaxRetriesOpt = 2,
 ) -> None:
     """Score a map the way the KTH dynamic-points-removal benchmark does: SA, DA, AA, ghosts left, size.
 
@@ -35,21 +48,20 @@ def evaluate_map(
       sgmos-tools evaluate-map map-raw.ply --gt stores/08 --json
     """
     from sgmos_tools.pipelines.evaluate_map import evaluate_map as run
+    from sgmos_tools.pipelines.executor import run_one
     from sgmos_tools.pipelines.progress import RichProgress
 
     from sgmos_tools.errors import ConfigError
 
     if radius <= 0:
         raise ConfigError(f"--radius must be positive, got {radius}")
-    res = run(
-        map_path,
-        gt,
-        frames=frames,
-        min_range=min_range,
-        max_range=max_range,
-        radius=radius,
-        progress=RichProgress(stderr_console(), disable=quiet or json),
-    )
+    ex = open_executor(executor, ray_address, max_retries, 0.0)
+    try:
+        res = run_one(ex, "evaluate-map", run, map_path, gt, frames=frames, min_range=min_range,
+                      max_range=max_range, radius=radius,
+                      progress=RichProgress(stderr_console(), disable=quiet or json))  # fmt: skip
+    finally:
+        ex.close()
     if json:
         import json as _json
 

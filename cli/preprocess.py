@@ -8,17 +8,21 @@ from typing import Annotated
 import typer
 
 from .common import (
+    ExecutorOpt,
     ForceOpt,
     FramesOpt,
+    MaxRetriesOpt,
     PosesOpt,
     PosesTopicOpt,
     QuietOpt,
+    RayAddressOpt,
     SensorOpt,
     SequenceOpt,
     TimeOpt,
     TopicOpt,
     WorkersOpt,
     guarded,
+    open_executor,
     stderr_console,
 )
 
@@ -49,6 +53,9 @@ def preprocess(
         typer.Option("--drift-uncorrected", help="With --drift on KITTI: a second run without the 0.205 deg fix."),
     ] = False,
     quiet: QuietOpt = False,
+    executor: ExecutorOpt = "serial",
+    ray_address: RayAddressOpt = None,
+    max_retries: MaxRetriesOpt = 2,
 ) -> None:
     """Project every scan into a range image and store it with poses, times and labels.
 
@@ -61,22 +68,27 @@ def preprocess(
     from sgmos_tools.pipelines.progress import RichProgress
 
     console = stderr_console()
-    results = preprocess_input(
-        input,
-        out,
-        sensor=sensor,
-        poses=poses,
-        sequences=sequence,
-        topic=topic,
-        poses_topic=poses_topic,
-        time_source=time,
-        frames=frames,
-        workers=workers,
-        force=force,
-        report_drift=drift,
-        drift_uncorrected=drift_uncorrected,
-        progress=RichProgress(console, disable=quiet),
-    )
+    ex = open_executor(executor, ray_address, max_retries, 0.0)
+    try:
+        results = preprocess_input(
+            input,
+            out,
+            sensor=sensor,
+            poses=poses,
+            sequences=sequence,
+            topic=topic,
+            poses_topic=poses_topic,
+            time_source=time,
+            frames=frames,
+            workers=workers,
+            force=force,
+            report_drift=drift,
+            drift_uncorrected=drift_uncorrected,
+            progress=RichProgress(console, disable=quiet),
+            executor=ex,
+        )
+    finally:
+        ex.close()
     from rich.table import Table
 
     table = Table(title="preprocess", show_edge=False)

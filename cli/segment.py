@@ -7,7 +7,20 @@ from typing import Annotated
 
 import typer
 
-from .common import DeviceOpt, ForceOpt, QuietOpt, StoreArg, guarded, stderr_console
+from .common import (
+    ChunkOpt,
+    DeviceOpt,
+    ExecutorOpt,
+    ForceOpt,
+    GpusPerTaskOpt,
+    MaxRetriesOpt,
+    QuietOpt,
+    RayAddressOpt,
+    StoreArg,
+    guarded,
+    open_executor,
+    stderr_console,
+)
 
 
 @guarded
@@ -34,6 +47,11 @@ def segment(
     ] = False,
     force: ForceOpt = False,
     quiet: QuietOpt = False,
+    executor: ExecutorOpt = "serial",
+    ray_address: RayAddressOpt = None,
+    max_retries: MaxRetriesOpt = 2,
+    gpus_per_task: GpusPerTaskOpt = 0.0,
+    chunk: ChunkOpt = None,
 ) -> None:
     """Label every point moving or static: NNNNNN.label per scan (9 / 251); reruns skip finished scans.
 
@@ -46,18 +64,24 @@ def segment(
     from sgmos_tools.pipelines.segment import segment as run_segment
 
     console = stderr_console()
-    r = run_segment(
-        store,
-        out,
-        method=method,
-        model_path=model,
-        device=device,
-        batch=batch,
-        workers=workers,
-        force=force,
-        save_prob=save_prob,
-        progress=RichProgress(console, disable=quiet),
-    )
+    ex = open_executor(executor, ray_address, max_retries, gpus_per_task)
+    try:
+        r = run_segment(
+            store,
+            out,
+            method=method,
+            model_path=model,
+            device=device,
+            batch=batch,
+            workers=workers,
+            force=force,
+            save_prob=save_prob,
+            progress=RichProgress(console, disable=quiet),
+            executor=ex,
+            chunk=chunk,
+        )
+    finally:
+        ex.close()
     console.print(
         f"segment: {r.scans} scans ({r.skipped} already done), {r.moving_points:,} of {r.total_points:,} points "
         f"moving ({100 * r.moving_points / max(r.total_points, 1):.2f} %), {r.seconds:.1f} s, "

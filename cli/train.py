@@ -7,7 +7,17 @@ from typing import Annotated
 
 import typer
 
-from .common import DeviceOpt, OptionalSensorOpt, QuietOpt, guarded, stderr_console
+from .common import (
+    DeviceOpt,
+    ExecutorOpt,
+    MaxRetriesOpt,
+    OptionalSensorOpt,
+    QuietOpt,
+    RayAddressOpt,
+    guarded,
+    open_executor,
+    stderr_console,
+)
 
 
 @guarded
@@ -56,6 +66,9 @@ def train(
     seed: Annotated[int, typer.Option(help="Seed of weights, shuffling and augmentation.")] = 0,
     no_augment: Annotated[bool, typer.Option("--no-augment", help="Train without augmentation.")] = False,
     quiet: QuietOpt = False,
+    executor: ExecutorOpt = "serial",
+    ray_address: RayAddressOpt = None,
+    max_retries: MaxRetriesOpt = 2,
 ) -> None:
     """Train the MOS module (semantic module frozen) or, with --stage semantic, the semantic module.
 
@@ -75,28 +88,33 @@ def train(
 
     console = stderr_console()
     main_rank = world_from_env().main
-    r = run_train(
-        stores,
-        out,
-        val=val,
-        epochs=epochs,
-        stage=stage,
-        labels=labels,
-        confidence=confidence,
-        sensor=sensor,
-        data_stats=data_stats,
-        batch=batch,
-        workers=workers,
-        device=device,
-        resume=resume,
-        init=init,
-        width=width,
-        n_scans=scans,
-        lr=lr,
-        seed=seed,
-        augment=not no_augment,
-        progress=RichProgress(console, disable=quiet or not main_rank),
-    )
+    ex = open_executor(executor, ray_address, max_retries, 0.0)
+    try:
+        r = run_train(
+            stores,
+            out,
+            val=val,
+            epochs=epochs,
+            stage=stage,
+            labels=labels,
+            confidence=confidence,
+            sensor=sensor,
+            data_stats=data_stats,
+            batch=batch,
+            workers=workers,
+            device=device,
+            resume=resume,
+            init=init,
+            width=width,
+            n_scans=scans,
+            lr=lr,
+            seed=seed,
+            augment=not no_augment,
+            progress=RichProgress(console, disable=quiet or not main_rank),
+            executor=ex,
+        )
+    finally:
+        ex.close()
     if not main_rank:
         return
     best = "-" if r.best_val is None else f"{100 * r.best_val:.2f}"

@@ -257,3 +257,9 @@ def default_chunk(executor: Executor, chunk: int | None) -> int | None:
     if chunk is not None:
         return chunk
     return None if executor.kind == "serial" else DEFAULT_CHUNK
+
+
+def run_one(executor: Executor | None, name: str, fn: Callable[..., Any], *args: Any, progress: Progress | None = None,
+            **kwargs: Any) -> Any:  # fmt: skip
+    """One task on ``executor`` (default: here), e.g. build-map of one store: the same code path as a fleet."""
+    return (executor or SerialExecutor()).map([Task(name, fn, args, kwargs)], name, progress)[0]

@@ -47,21 +47,26 @@ def resolve_labels(
     confidence: float | None,
     progress: Progress,
     geometric_params: dict[str, Any] | None = None,
+    executor: Any = None,
 ) -> list[Any]:
-    """One PointLabels per store: ground truth, geometric (run first, resumable) or a predictions folder."""
+    """One PointLabels per store: ground truth, geometric (run first, resumable; every store's chunks go to
+    ``executor`` together) or a predictions folder."""
     from sgmos_tools.training.dataset import GROUND_TRUTH, PointLabels
 
     if labels == GROUND_TRUTH:
         return [PointLabels(s) for s in stores]
     if labels == "geometric":
-        from .segment_geometric import segment_geometric
+        from .executor import SerialExecutor, default_chunk
+        from .segment_geometric import geometric_tasks
 
-        out = []
+        executor = executor or SerialExecutor()
+        tasks = []
         for s in stores:
-            folder = s.root / GEOMETRIC_DIR
-            segment_geometric(s, folder, force=False, progress=progress, **(geometric_params or {}))
-            out.append(PointLabels(s, folder, confidence=confidence))
-        return out
+            _, mine = geometric_tasks(s, s.root / GEOMETRIC_DIR, force=False, chunk=default_chunk(executor, None),
+                                      **(geometric_params or {}))  # fmt: skip
+            tasks += mine
+        executor.map(tasks, "pseudo-labels (geometric)", progress)
+        return [PointLabels(s, s.root / GEOMETRIC_DIR, confidence=confidence) for s in stores]
     folder = Path(labels)
     if not folder.is_dir():
         raise InputError(folder, "labels folder not found (or give ground-truth / geometric)")
@@ -182,6 +187,7 @@ def train(
     augment: bool = True,
     amp: bool = True,
     progress: Progress | None = None,
+    executor: Any = None,
 ) -> TrainResult:
     """Train SG-MOS and keep the checkpoint with the best validation figure at ``out`` (the last one without
     ``val``); ``out`` with .state.pt beside it holds the training state after every epoch for ``resume``."""
@@ -214,7 +220,7 @@ def train(
         train_stores = [open_store(s) for s in stores]
         val_store = open_store(val) if val is not None else None
         sens = _sensor_for(train_stores, sensor, data_stats)
-        point_labels = resolve_labels(train_stores, labels, confidence=confidence, progress=progress)
+        point_labels = resolve_labels(train_stores, labels, confidence=confidence, progress=progress, executor=executor)
         torch.manual_seed(seed)
         state = None
         if resume is not None:
