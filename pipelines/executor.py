@@ -27,8 +27,9 @@ FAULT_ENV = "SGMOS_TEST_KILL_TASK"
 
 @dataclass(frozen=True)
 class Task:
-    """One unit of work: ``fn(*args, **kwargs)``; ``name`` identifies it in errors; ``gpu``: it asks for
-    ``--gpus-per-task`` of a GPU where the executor schedules resources (Ray)."""
+    """One unit of work: ``fn(*args, **kwargs, progress=...)`` (a module-level function, so that workers can
+    import it; ``progress`` is the driver's display when it runs here, else None); ``name`` identifies it in
+    errors; ``gpu``: it asks for ``--gpus-per-task`` of a GPU where the executor schedules resources (Ray)."""
 
     name: str
     fn: Callable[..., Any]
