@@ -178,3 +178,19 @@ def test_compiled_refinement_equals_the_numpy_steps():
     assert n_fast == n_slow > 500
     np.testing.assert_allclose(fast, slow, atol=1e-9)
     assert np.abs(fast - wrong).max() > 1e-3  # the step did move the pose
+
+
+def test_compiled_normals_equal_the_numpy_form():
+    # same pixels get a normal, same values to one float32 step (the compiled loop rounds the float64 sums in
+    # another order than numpy's whole-array operations: measured at most 6e-8)
+    from sgmos_tools.detect.normals import range_image_normals_numpy
+    from sgmos_tools.sim import Simulator, build_scene
+
+    for preset in ("hdl64-512", "vlp16"):
+        sensor = get_sensor(preset)
+        image = project(Simulator(build_scene(seed=4), preset).render(3)[0], sensor).image
+        fast, ref = range_image_normals(image), range_image_normals_numpy(image)
+        assert fast.dtype == ref.dtype == np.float32
+        assert np.isfinite(ref).all(axis=-1).mean() > 0.5  # most pixels have a normal
+        np.testing.assert_array_equal(np.isnan(fast), np.isnan(ref))
+        np.testing.assert_allclose(fast, ref, rtol=0, atol=2e-7)

@@ -1,7 +1,11 @@
-"""Surface normals from a range image: the cross product of neighbouring pixels' offsets (numpy)."""
+"""Surface normals from a range image: the cross product of neighbouring pixels' offsets (numba, with the numpy
+form kept as its reference)."""
 
 from __future__ import annotations
 
+import math
+
+import numba
 import numpy as np
 
 
@@ -17,7 +21,7 @@ def _neighbour(a: np.ndarray, drow: int, dcol: int) -> np.ndarray:
     return out
 
 
-def range_image_normals(image: np.ndarray, *, max_jump: float = 0.1, min_jump: float = 0.3) -> np.ndarray:
+def range_image_normals_numpy(image: np.ndarray, *, max_jump: float = 0.1, min_jump: float = 0.3) -> np.ndarray:
     """(H, W, 3) float32 unit normals in the scan frame, NaN where no two fitting neighbours exist.
 
     Neighbours whose range differs from the pixel's by more than ``min_jump + max_jump * r`` belong to another
@@ -49,3 +53,58 @@ def range_image_normals(image: np.ndarray, *, max_jump: float = 0.1, min_jump: f
         n = n / norm
     n[:, ~(norm > 1e-9)] = np.nan
     return np.moveaxis(n, 0, -1).astype(np.float32)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _axis_offset(
+    image: np.ndarray, r: int, c: int, da: int, ca: int, rng: float, lim: float, out: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    """`range_image_normals_numpy`'s axis_offset at one pixel: the offset to the nearer fitting neighbour of
+    (r + da, c + ca) and (r - da, c - ca) (the second negated), NaN when neither fits."""
+    H, W = image.shape[1], image.shape[2]
+    best_gap = np.inf
+    out[0] = out[1] = out[2] = np.nan
+    for sign in (1, -1):
+        rr, cc = r + sign * da, (c + sign * ca) % W
+        if rr < 0 or rr >= H or not image[0, rr, cc] > 0:
+            continue
+        gap = abs(float(image[0, rr, cc]) - rng)
+        if gap <= lim and gap < best_gap:
+            for k in range(3):
+                off = float(image[1 + k, rr, cc]) - float(image[1 + k, r, c])
+                out[k] = off if sign == 1 else -off
+            best_gap = gap
+
+
+@numba.njit(cache=True, nogil=True)
+def _normals_kernel(image: np.ndarray, max_jump: float, min_jump: float) -> np.ndarray:  # pragma: no cover
+    H, W = image.shape[1], image.shape[2]
+    out = np.full((H, W, 3), np.nan, dtype=np.float32)
+    du = np.empty(3)
+    dv = np.empty(3)
+    for r in range(H):
+        for c in range(W):
+            if not image[0, r, c] > 0:
+                continue
+            rng = float(image[0, r, c])
+            lim = min_jump + max_jump * rng
+            _axis_offset(image, r, c, 0, 1, rng, lim, du)
+            _axis_offset(image, r, c, 1, 0, rng, lim, dv)
+            n0 = du[1] * dv[2] - du[2] * dv[1]
+            n1 = du[2] * dv[0] - du[0] * dv[2]
+            n2 = du[0] * dv[1] - du[1] * dv[0]
+            norm = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+            if norm > 1e-9:
+                out[r, c, 0], out[r, c, 1], out[r, c, 2] = n0 / norm, n1 / norm, n2 / norm
+    return out
+
+
+def range_image_normals(image: np.ndarray, *, max_jump: float = 0.1, min_jump: float = 0.3) -> np.ndarray:
+    """(H, W, 3) float32 unit normals in the scan frame, NaN where no two fitting neighbours exist.
+
+    Neighbours whose range differs from the pixel's by more than ``min_jump + max_jump * r`` belong to another
+    surface and are not used; the normal uses the nearer fitting neighbour on each axis. Compiled; tested equal
+    to `range_image_normals_numpy`.
+    """
+    img = np.ascontiguousarray(image, dtype=np.float32)
+    return _normals_kernel(img, float(max_jump), float(min_jump))
