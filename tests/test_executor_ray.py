@@ -92,9 +92,17 @@ def _ports() -> dict[str, int]:
 def _start_cluster(nodes: int, cpus: int):
     from ray.cluster_utils import Cluster
 
-    cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": cpus, "include_dashboard": False, **_ports()})
-    for _ in range(nodes - 1):
-        cluster.add_node(num_cpus=cpus, **_ports())
+    for attempt in range(2):  # a node can still miss Ray's fixed 30 s start-up wait on a machine under heavy load
+        cluster = Cluster()
+        try:
+            cluster.add_node(num_cpus=cpus, include_dashboard=False, **_ports())
+            for _ in range(nodes - 1):
+                cluster.add_node(num_cpus=cpus, **_ports())
+            break
+        except Exception:
+            cluster.shutdown()
+            if attempt:
+                raise
     ray.init(address=cluster.address, log_to_driver=False)
     assert len([n for n in ray.nodes() if n["Alive"]]) == nodes
     return cluster
