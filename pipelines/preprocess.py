@@ -23,6 +23,7 @@ from sgmos_tools.scan_checks import MAX_COORD_M, MIN_POINTS, RANGE_MARGIN, ScanC
 from sgmos_tools.sensors import Sensor
 from sgmos_tools.store import ScanRecord, SequenceStore, StoreWriter
 
+from .executor import Executor, SerialExecutor, Task
 from .progress import NullProgress, Progress
 
 
@@ -111,17 +112,20 @@ def preprocess_source(
     force: bool = False,
     workers: int = 0,
     kitti_correction: bool | None = None,
-    report_drift: bool = True,
+    report_drift: bool = False,
+    drift_uncorrected: bool = False,
     deskew: str = "auto",
     progress: Progress | None = None,
 ) -> PreprocessResult:
     """Project every scan of ``source`` into a store at ``out``; poses by ``poses``.
 
     ``poses``: 'auto' (the dataset's when present, else KISS-ICP), 'kiss-icp', 'dataset', or a KITTI pose file
-    (LiDAR frame). A second run with the same parameters resumes, skipping completed scans. With dataset poses,
-    KISS-ICP also runs to report its drift against them unless ``report_drift`` is false. ``deskew`` 'auto':
-    scans with per-point times are deskewed into the frame of their stamp with the dataset / file poses (see
-    :func:`_deskew_plan`), 'off': never.
+    (LiDAR frame). A second run with the same parameters resumes, skipping completed scans. With dataset poses and
+    ``report_drift``, one KISS-ICP run reports its drift against them (also the run that gives the poses when
+    ``poses`` is 'kiss-icp'); ``drift_uncorrected`` adds a second run without the KITTI vertical-angle correction.
+    Without ``report_drift``, dataset or file poses run no odometry at all.
+    ``deskew`` 'auto': scans with per-point times are deskewed into the frame of their stamp with the dataset /
+    file poses (see :func:`_deskew_plan`), 'off': never.
     """
     progress = progress or NullProgress()
     t0 = time.perf_counter()
@@ -159,9 +163,8 @@ def preprocess_source(
         from sgmos_tools.odometry import KissOdometry
 
         odom = KissOdometry(sensor, kitti_correction=kitti_correction)
-        odom_plain = (
-            KissOdometry(sensor, kitti_correction=False) if kitti_correction and dataset_poses is not None else None
-        )
+        both = report_drift and drift_uncorrected and kitti_correction and dataset_poses is not None
+        odom_plain = KissOdometry(sensor, kitti_correction=False) if both else None
     records: list[ScanRecord] = []
     times: list[float] = []
     stats = _Stats()
@@ -319,12 +322,16 @@ def preprocess_input(
     workers: int = 0,
     force: bool = False,
     deskew: str = "auto",
+    report_drift: bool = False,
+    drift_uncorrected: bool = False,
     progress: Progress | None = None,
+    executor: Executor | None = None,
 ) -> list[PreprocessResult]:
     """Preprocess every sequence an input path holds; several sequences go to ``out/<sequence>``.
 
     ``sensor`` None: the sensor the data declares (sim.json, an Ouster metadata JSON beside it), else hdl64; a
-    given sensor whose image differs from the declared one is refused unless ``force``.
+    given sensor whose image differs from the declared one is refused unless ``force``. One task per sequence or
+    log (odometry is sequential within one), run by ``executor`` (default: here).
     """
     from sgmos_tools.io.data_sensor import check_declared, data_sensor
     from sgmos_tools.io.detect import open_sources
@@ -336,22 +343,33 @@ def preprocess_input(
     else:
         sensor_obj = get_sensor(sensor)
         check_declared(sensor_obj, declared, force)
-    sources = open_sources(
-        Path(input),
-        sequences=sequences,
-        topic=topic,
-        frames=parse_slice(frames),
-        time_source=time_source,
-        poses_topic=poses_topic,
-    )
+    open_kw = {"topic": topic, "frames": frames, "time_source": time_source, "poses_topic": poses_topic}
+    sources = open_sources(Path(input), sequences=sequences, **{**open_kw, "frames": parse_slice(frames)})
     if poses_topic is not None and poses == "auto":
         poses = "dataset"  # the log source serves the topic's poses as its dataset poses
-    results = []
+    opts = {"poses": poses, "force": force, "workers": workers, "report_drift": report_drift,
+            "drift_uncorrected": drift_uncorrected, "deskew": deskew}  # fmt: skip
+    tasks = []
     for src in sources:
-        target = Path(out) if len(sources) == 1 else Path(out) / getattr(src, "sequence", src.path.stem)
-        results.append(
-            preprocess_source(
-                src, target, sensor_obj, poses=poses, force=force, workers=workers, deskew=deskew, progress=progress
-            )
-        )
-    return results
+        name = getattr(src, "sequence", src.path.stem)
+        target = Path(out) if len(sources) == 1 else Path(out) / name
+        seq = name if sequences else None  # the task reopens just this sequence of a dataset root
+        tasks.append(Task(f"preprocess {name}", preprocess_one, (Path(input), seq, target, sensor_obj, open_kw, opts)))
+    return (executor or SerialExecutor()).map(tasks, "preprocess", progress)
+
+
+def preprocess_one(
+    input: Path,
+    sequence: str | None,
+    target: Path,
+    sensor: Sensor,
+    open_kw: dict[str, Any],
+    opts: dict[str, Any],
+    progress: Progress | None = None,
+) -> PreprocessResult:
+    """The task: open one sequence (of a dataset root) or the log at ``input`` and preprocess it to ``target``."""
+    from sgmos_tools.io.detect import open_sources
+
+    kw = {**open_kw, "frames": parse_slice(open_kw.get("frames"))}
+    (src,) = open_sources(input, sequences=[sequence] if sequence is not None else None, **kw)
+    return preprocess_source(src, target, sensor, progress=progress, **opts)

@@ -77,7 +77,7 @@ def test_voxel_grid_refuses_nan_points_and_mismatched_flags():
     assert len(g) == 0
 
 
-def test_open3d_searches_refuse_nan_and_a_bad_radius():
+def test_radius_searches_refuse_nan_points_and_a_bad_radius():
     from sgmos_tools.mapping.neighbours import RadiusIndex
 
     with pytest.raises(InputError, match="search points"):
@@ -85,8 +85,8 @@ def test_open3d_searches_refuse_nan_and_a_bad_radius():
     with pytest.raises(InputError, match="search radius"):
         RadiusIndex(np.zeros((2, 3)), 0.0)
     idx = RadiusIndex(np.zeros((2, 3)), 0.05)
-    with pytest.raises(InputError, match="query points"):
-        idx.within(np.array([[np.inf, 0.0, 0.0]]))
+    # a non-finite query has no neighbour: answered False, never handed to the kernel (tests/test_neighbours.py)
+    assert idx.within(np.array([[np.inf, 0.0, 0.0]])).tolist() == [False]
     assert idx.within(np.array([[0.0, 0.0, 0.01], [1.0, 0.0, 0.0]])).tolist() == [True, False]
 
 

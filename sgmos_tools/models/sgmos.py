@@ -145,11 +145,25 @@ class SGMOS(nn.Module):
         prev = ranges[:, k]
         return asa(feats[:, k], prev[:, 1:4], prev[:, 0] > 0, rel_poses[:, k - 1], self.sensor)  # type: ignore[return-value]
 
-    def mos_input(self, ranges: torch.Tensor, rel_poses: torch.Tensor) -> torch.Tensor:
-        """The input of the MOS module, the variant's parts in order (default [R0 normalised, F0, F1->0, ...])."""
+    @property
+    def uses_features(self) -> bool:
+        """Whether the MOS input takes semantic features (what ``features`` of ``forward`` can supply)."""
+        return bool(FEATURE_INPUTS & set(self.variant.inputs))
+
+    def mos_input(
+        self, ranges: torch.Tensor, rel_poses: torch.Tensor, features: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """The input of the MOS module, the variant's parts in order (default [R0 normalised, F0, F1->0, ...]).
+
+        ``features`` (B, S', n_semantic, H, W), S' >= the variant's feature scans: semantic features computed
+        before (a sequence reuses the previous scan's); by default they are computed here from ``ranges``.
+        """
         self._check(ranges, rel_poses)
         v = self.variant
-        feats = self.semantic_features(ranges[:, : v.feature_scans]) if FEATURE_INPUTS & set(v.inputs) else None
+        feats = None
+        if self.uses_features:
+            scans = v.feature_scans
+            feats = self.semantic_features(ranges[:, :scans]) if features is None else features[:, :scans]
         parts: list[torch.Tensor] = []
         for name in v.inputs:
             if name == "r0":
@@ -168,18 +182,22 @@ class SGMOS(nn.Module):
                     parts += [feats[:, k] for k in range(1, v.scans)]
         return torch.cat(parts, dim=1)
 
-    def forward_logits(self, ranges: torch.Tensor, rel_poses: torch.Tensor) -> torch.Tensor:
+    def forward_logits(
+        self, ranges: torch.Tensor, rel_poses: torch.Tensor, features: torch.Tensor | None = None
+    ) -> torch.Tensor:
         """MOS scores before the softmax, (B, 3, H, W) (for a numerically stable loss); what the MOS stage trains,
         so the semantics-at-end mask of ``forward`` is not in it."""
         if self.mos is None:
             self._check(ranges, rel_poses)
             return torch.log(self._movable_probs(self.semantic_features(ranges[:, :1])[:, 0]).clamp_min(1e-12))
-        return self.mos.forward_logits(self.mos_input(ranges, rel_poses))
+        return self.mos.forward_logits(self.mos_input(ranges, rel_poses, features))
 
-    def forward(self, ranges: torch.Tensor, rel_poses: torch.Tensor) -> torch.Tensor:
+    def forward(
+        self, ranges: torch.Tensor, rel_poses: torch.Tensor, features: torch.Tensor | None = None
+    ) -> torch.Tensor:
         if self.mos is None:
             return torch.exp(self.forward_logits(ranges, rel_poses))
-        probs = torch.softmax(self.forward_logits(ranges, rel_poses), dim=1)
+        probs = torch.softmax(self.forward_logits(ranges, rel_poses, features), dim=1)
         if self.variant.semantics_at_end:
             sem = self.semantic_features(ranges[:, :1])[:, 0].argmax(dim=1)
             movable = torch.zeros_like(sem, dtype=torch.bool)
