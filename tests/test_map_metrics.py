@@ -95,6 +95,11 @@ def test_voxel_slack_credits_only_clearly_nearer_dynamic_points() -> None:
     dyn = np.array([True, False])
     map_xyz = np.array([[0.01, 0.0, 0.0]])  # 1 cm from the dynamic point, 2 cm from the static one
     assert score(map_xyz, [(gt, dyn)], voxel=0.0)["ghost_map_points"] == 1
+    default = MapScorer(map_xyz)  # a raw map by default: no slack, the benchmark radius
+    default.add(gt, dyn)
+    assert default.needs_second_pass
+    default.add_static(gt[~dyn])
+    assert default.result()["ghost_map_points"] == 1 and default.radius == 0.05
     # a 0.02 m voxel's slack is 1.73 cm: 1 + 1.73 > 2, so the point may be the static point's voxel mean
     assert score(map_xyz, [(gt, dyn)], voxel=0.02)["ghost_map_points"] == 0
     assert score(map_xyz, [(gt, dyn)], voxel=0.01)["ghost_map_points"] == 1  # 1 + 0.87 < 2
