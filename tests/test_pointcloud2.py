@@ -356,3 +356,24 @@ def test_pack_marks_a_cloud_with_a_non_finite_coordinate_not_dense(axis: str) ->
     assert pack_cloud(c).is_dense
     c[axis][2] = np.nan
     assert not pack_cloud(c).is_dense
+
+
+def test_seconds_and_nanoseconds_convert_exactly() -> None:
+    from sgmos_tools.io.pointcloud2 import ns_to_seconds, seconds_to_ns, stamp_ns
+
+    assert seconds_to_ns(1.5) == 1_500_000_000 and seconds_to_ns(0.0) == 0
+    assert seconds_to_ns(1_700_000_000.25) == 1_700_000_000_250_000_000
+    assert seconds_to_ns(-0.5) == -500_000_000
+    assert ns_to_seconds(1_700_000_000_250_000_000) == 1_700_000_000.25
+    assert stamp_ns({"sec": 3, "nanosec": 7}) == stamp_ns({"secs": 3, "nsecs": 7}) == 3_000_000_007
+
+
+def test_a_field_without_count_is_one_value() -> None:
+    """PointField's count defaults to 1, as in the message definition's usual use."""
+    from sgmos_tools.io.pointcloud2 import PointField
+
+    c = cloud(n=3)
+    packed = pack_cloud(c)
+    packed.fields = [PointField(f.name, f.offset, f.datatype) for f in packed.fields]
+    assert [f.count for f in packed.fields] == [1, 1, 1, 1]
+    np.testing.assert_array_equal(decode_cloud(as_msg(packed)).points, xyzi(c))
