@@ -39,7 +39,7 @@ def test_label_count_mismatch(tmp_path):
     with pytest.raises(InputError, match=r"x\.label.*10 labels.*12 points"):
         kitti.read_label(tmp_path / "x.label", expected=12)
     (tmp_path / "odd.label").write_bytes(b"\0" * 6)
-    with pytest.raises(InputError, match="multiple of 4"):
+    with pytest.raises(InputError, match=r"odd\.label: size 6 bytes is not a multiple of 4 \(uint32 per point\)$"):
         kitti.read_label(tmp_path / "odd.label")
 
 
