@@ -29,14 +29,15 @@ def test_real_motorcyclist_found_and_few_false_positives(real):
     store, gt = real
     det = GeometricDetector(store).detect(0)
     moving = det.mos == MOS_MOVING
-    # measured on scan 0 (deterministic, two runs alike): 85 of the 88 moving points found, 50 false positives;
-    # the bands allow a few points of float rounding elsewhere (other CPUs' SIMD paths)
+    # measured on scan 0 (deterministic, two runs alike): 85 of the 88 moving points found, 9 false positives
+    # (50 before issue 10's lateral-margin rule for poles seen from the side); the bands allow a few points of
+    # float rounding elsewhere (other CPUs' SIMD paths)
     assert np.count_nonzero(moving & (gt == MOS_MOVING)) == pytest.approx(85, abs=3)
-    assert np.count_nonzero(moving & (gt != MOS_MOVING)) == pytest.approx(50, abs=10)
+    assert np.count_nonzero(moving & (gt != MOS_MOVING)) == pytest.approx(9, abs=3)
 
 
 def test_refinement_is_what_copes_with_kitti_poses(real):
     store, gt = real
     det = GeometricDetector(store, GeometricParams(refine_poses=False)).detect(0)
-    # measured 10,349 false positives without refinement (50 with it)
-    assert np.count_nonzero((det.mos == MOS_MOVING) & (gt != MOS_MOVING)) == pytest.approx(10349, rel=0.05)
+    # measured 8,386 false positives without refinement (9 with it; 10,349 before issue 10's lateral-margin rule)
+    assert np.count_nonzero((det.mos == MOS_MOVING) & (gt != MOS_MOVING)) == pytest.approx(8386, rel=0.05)
