@@ -93,8 +93,7 @@ def build_map(
     from sgmos_tools.pipelines.progress import RichProgress
 
     console = stderr_console()
-    ex = open_executor(executor, ray_address, max_retries, 0.0)
-    try:
+    with open_executor(executor, ray_address, max_retries, 0.0) as ex:
         r = run_one(
             ex,
             "build-map",
@@ -117,8 +116,6 @@ def build_map(
             attributes=attributes,
             progress=RichProgress(console, disable=quiet or json),
         )
-    finally:
-        ex.close()
     if json:
         import json as _json
 

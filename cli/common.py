@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import functools
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
 
@@ -119,8 +120,13 @@ ChunkOpt = Annotated[
 ]
 
 
-def open_executor(kind: str, ray_address: str | None, max_retries: int, gpus_per_task: float) -> Any:
-    """The pipelines' executor for the shared options (close it when done)."""
+@contextlib.contextmanager
+def open_executor(kind: str, ray_address: str | None, max_retries: int, gpus_per_task: float) -> Iterator[Any]:
+    """The pipelines' executor for the shared options, closed when the block ends (also on an error)."""
     from sgmos_tools.pipelines.executor import make_executor
 
-    return make_executor(kind, ray_address=ray_address, max_retries=max_retries, gpus_per_task=gpus_per_task)
+    ex = make_executor(kind, ray_address=ray_address, max_retries=max_retries, gpus_per_task=gpus_per_task)
+    try:
+        yield ex
+    finally:
+        ex.close()

@@ -52,12 +52,9 @@ def evaluate(
     from sgmos_tools.pipelines.executor import run_one
     from sgmos_tools.pipelines.progress import RichProgress
 
-    ex = open_executor(executor, ray_address, max_retries, 0.0)
-    try:
+    with open_executor(executor, ray_address, max_retries, 0.0) as ex:
         progress = RichProgress(stderr_console(), disable=quiet or json_out)
         result = run_one(ex, "evaluate", evaluate_predictions, pred, gt, progress=progress)
-    finally:
-        ex.close()
     if json_out:
         typer.echo(json.dumps(result.as_dict(), indent=1))
         return

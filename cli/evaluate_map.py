@@ -90,13 +90,10 @@ def evaluate_map(
         )
         return
     assert gt is not None
-    ex = open_executor(executor, ray_address, max_retries, 0.0)
-    try:
+    with open_executor(executor, ray_address, max_retries, 0.0) as ex:
         res = run_one(ex, "evaluate-map", run, map_path, gt, frames=frames, min_range=min_range,
                       max_range=max_range, radius=radius,
                       progress=RichProgress(stderr_console(), disable=quiet or json))  # fmt: skip
-    finally:
-        ex.close()
     if json:
         import json as _json
 

@@ -72,8 +72,7 @@ def preprocess(
     from sgmos_tools.pipelines.progress import RichProgress
 
     console = stderr_console()
-    ex = open_executor(executor, ray_address, max_retries, 0.0)
-    try:
+    with open_executor(executor, ray_address, max_retries, 0.0) as ex:
         results = preprocess_input(
             input,
             out,
@@ -92,8 +91,6 @@ def preprocess(
             progress=RichProgress(console, disable=quiet),
             executor=ex,
         )
-    finally:
-        ex.close()
     from rich.table import Table
 
     table = Table(title="preprocess", show_edge=False)

@@ -89,8 +89,7 @@ def run(
 
     console = stderr_console()
     geometric = parse_overrides(geo)
-    ex = open_executor(executor, ray_address, max_retries, gpus_per_task)
-    try:
+    with open_executor(executor, ray_address, max_retries, gpus_per_task) as ex:
         result = run_all(
             input,
             out,
@@ -112,8 +111,6 @@ def run(
             executor=ex,
             chunk=chunk,
         )
-    finally:
-        ex.close()
     if json_out:
         typer.echo(json.dumps(result.as_dict(), indent=1))
         return

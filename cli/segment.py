@@ -70,8 +70,7 @@ def segment(
     set_threads(threads)
 
     console = stderr_console()
-    ex = open_executor(executor, ray_address, max_retries, gpus_per_task)
-    try:
+    with open_executor(executor, ray_address, max_retries, gpus_per_task) as ex:
         r = run_segment(
             store,
             out,
@@ -86,8 +85,6 @@ def segment(
             executor=ex,
             chunk=chunk,
         )
-    finally:
-        ex.close()
     console.print(
         f"segment: {r.scans} scans ({r.skipped} already done), {r.moving_points:,} of {r.total_points:,} points "
         f"moving ({100 * r.moving_points / max(r.total_points, 1):.2f} %), {r.seconds:.1f} s, "

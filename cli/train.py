@@ -116,8 +116,7 @@ def train(
 
     console = stderr_console()
     main_rank = world_from_env().main
-    ex = open_executor(executor, ray_address, max_retries, 0.0)
-    try:
+    with open_executor(executor, ray_address, max_retries, 0.0) as ex:
         r = run_train(
             stores,
             out,
@@ -146,8 +145,6 @@ def train(
             progress=RichProgress(console, disable=quiet or not main_rank),
             executor=ex,
         )
-    finally:
-        ex.close()
     if not main_rank:
         return
     best = "- (no --val)" if r.best_val is None else f"{VAL_METRIC.get(stage, '')} {100 * r.best_val:.2f} %"
