@@ -1,6 +1,7 @@
 """Published beam tables of the sensor presets with beams (sensors.py builds the presets from them).
 
-Sources, cited per table: Velodyne user manuals (HDL-64E S2, VLP-16, VLP-32C), Hesai's Pandar40P driver tables
+Sources, cited per table: Velodyne user manuals (HDL-64E S2, VLP-16, VLP-32C), the ROS velodyne driver's VLS-128
+calibration (ros-drivers/velodyne), Hesai's Pandar40P driver tables
 (HesaiTechnology/HesaiLidar_General_SDK, src/PandarGeneralRaw/src/pandarGeneral_internal.cc), and Ouster sensor
 metadata as written by the Ouster SDK (ouster-lidar/ouster-sdk test data, BSD-3-Clause). Velodyne and Hesai give
 per-laser azimuth offsets clockwise (their azimuth grows clockwise); ours grow counter-clockwise, hence the sign
@@ -119,6 +120,28 @@ PANDAR40P_TIME_US = (
     14.74, 36.98, 45.49, 52.7, 23.89, 31.7447, 38.95, 11.47, 18.65, 25.19, 48.76, 6.23, 12.77, 35.01, 21.92, 9.5,
     43.52, 29.77, 17.35, 4.92, 42.22, 28.47, 16.04, 3.62,
 )  # fmt: skip
+
+# Velodyne VLS-128 (Alpha Prime): ros-drivers/velodyne velodyne_pointcloud/params/VLS128.yaml (BSD-3-Clause),
+# commit 29abd0e, ``vert_correction`` / ``rot_correction`` per laser_id in radians, here in degrees (3 decimals).
+# The driver's rot_correction is the negated manual offset (its VeloView-VLP-32C.yaml has -1.4 deg for laser 0,
+# the manual +1.4), so the clockwise offsets below are -rot_correction: they repeat every 8 lasers (a firing
+# group). Timing from the same driver (rawdata.h / rawdata.cc unpack_vls128): 8 lasers fire together, a group
+# every 2.665 us, one idle group slot after group 8, a firing sequence every 53.3 us: 1876 per turn at 10 Hz,
+# 1872 columns here (the nearest multiple of 16). 245 m: Velodyne's Alpha Prime datasheet range.
+VLS128_SOURCE = "ros-drivers/velodyne velodyne_pointcloud/params/VLS128.yaml (commit 29abd0e)"
+VLS128_ELEVATION = (
+    -11.742, -1.99, 3.4, -5.29, -0.78, 4.61, -4.08, 1.31, -6.5, -1.11, 4.28, -4.41, 0.1, 6.48, -3.2, 2.19, -3.86,
+    1.53, -9.244, -1.77, 2.74, -5.95, -0.56, 4.83, -2.98, 2.41, -6.28, -0.89, 3.62, -5.07, 0.32, 7.58, -0.34, 5.18,
+    -3.64, 1.75, -25, -2.43, 2.96, -5.73, 0.54, 9.7, -2.76, 2.63, -7.65, -1.55, 3.84, -4.85, 3.18, -5.51, -0.12,
+    5.73, -4.3, 1.09, -16.042, -2.21, 4.06, -4.63, 0.76, 15, -3.42, 1.97, -6.85, -1.33, -5.62, -0.23, 5.43, -3.53,
+    0.98, -19.582, -2.32, 3.07, -4.74, 0.65, 11.75, -2.65, 1.86, -7.15, -1.44, 3.95, -2.1, 3.29, -5.4, -0.01, 4.5,
+    -4.19, 1.2, -13.565, -1.22, 4.17, -4.52, 0.87, 6.08, -3.31, 2.08, -6.65, 1.42, -10.346, -1.88, 3.51, -6.06,
+    -0.67, 4.72, -3.97, 2.3, -6.39, -1, 4.39, -5.18, 0.21, 6.98, -3.09, 4.98, -3.75, 1.64, -8.352, -2.54, 2.85,
+    -5.84, -0.45, 8.43, -2.87, 2.52, -6.17, -1.66, 3.73, -4.96, 0.43,
+)  # fmt: skip
+VLS128_GROUP_AZIMUTH = (6.354, 4.548, 2.732, 0.911, -0.911, -2.732, -4.548, -6.354)
+VLS128_AZIMUTH = tuple(VLS128_GROUP_AZIMUTH[k % 8] for k in range(128))
+VLS128_TIME_US = tuple(2.665 * (k // 8 + k // 64) for k in range(128))
 
 # ouster-lidar/ouster-sdk tests/metadata/2_1_2_os1-991913000010-64.json (OS-1-64, firmware 2.1.2)
 OS1_64_SOURCE = "ouster-lidar/ouster-sdk tests/metadata/2_1_2_os1-991913000010-64.json (OS-1-64, firmware 2.1.2)"
@@ -282,6 +305,10 @@ def published_tables() -> dict[str, tuple[BeamTable, int, float, str]]:
         "vlp32c-beams": (
             velodyne_table(VLP32C_ELEVATION, VLP32C_AZIMUTH, VLP32C_TIME_US, "Velodyne VLP-32C user manual"),
             1808, 200.0, "Velodyne VLP-32C beam table with azimuth offsets, 1808 columns (10 Hz)",
+        ),
+        "vls128-beams": (
+            velodyne_table(VLS128_ELEVATION, VLS128_AZIMUTH, VLS128_TIME_US, VLS128_SOURCE),
+            1872, 245.0, "Velodyne VLS-128 beam table with azimuth offsets, 1872 columns (10 Hz)",
         ),
         "pandar40p-beams": (
             velodyne_table(PANDAR40P_ELEVATION, PANDAR40P_AZIMUTH, PANDAR40P_TIME_US, "HesaiLidar_General_SDK"),

@@ -51,6 +51,29 @@ def test_pandar40p_by_line():
     assert el[6] == pytest.approx(1.67) and az[6] == pytest.approx(-3.125) and az[7] == pytest.approx(5.208)
 
 
+def test_vls128_by_laser_id():
+    """Against ros-drivers/velodyne params/VLS128.yaml (radians; the driver's rot_correction is our offset)."""
+    el, az = _by_ring(get_sensor("vls128-beams"))
+    t = get_sensor("vls128-beams").beams
+    yaml_rows = [  # laser_id, vert_correction, rot_correction (radians, typed from the yaml)
+        (0, -0.2049365607691742, -0.1108982206717197),
+        (7, 0.022863813201125717, 0.1108982206717197),
+        (36, -0.4363323129985824, 0.015899949485668342),
+        (59, 0.2617993877991494, -0.015899949485668342),
+        (83, -0.00017453292519943296, -0.015899949485668342),
+        (97, -0.18057176441133332, -0.07937757438070212),
+        (127, 0.007504915783575617, 0.1108982206717197),
+    ]
+    for laser, vert, rot in yaml_rows:
+        assert el[laser] == pytest.approx(np.degrees(vert), abs=1e-3) and az[laser] == pytest.approx(
+            np.degrees(rot), abs=1e-3
+        )
+    assert el.size == 128 and el.max() == 15 and el.min() == -25 and len(set(el.tolist())) == 128
+    times = np.asarray(t.time_offset_s)[np.asarray(t.ring_to_row)]  # rawdata.cc: 8 lasers a group, 2.665 us apart
+    assert times[7] == 0 and times[8] == pytest.approx(2.665e-6) and times[64] == pytest.approx(9 * 2.665e-6)
+    assert times.max() == pytest.approx(16 * 2.665e-6) and get_sensor("vls128-beams").W == 1872
+
+
 @pytest.mark.parametrize(
     ("name", "first_alt", "last_alt", "first_az", "shift0", "origin_mm"),
     [

@@ -35,7 +35,7 @@ def fire(sensor, rows: np.ndarray, cols: np.ndarray, ranges: np.ndarray) -> np.n
     return np.stack([x, y, z, np.full_like(x, 0.5)], axis=1).astype(np.float32)
 
 
-@pytest.mark.parametrize("name", ["os0-128-beams", "vlp32c-beams", "pandar40p-beams", "hdl64e-beams"])
+@pytest.mark.parametrize("name", ["os0-128-beams", "vlp32c-beams", "pandar40p-beams", "hdl64e-beams", "vls128-beams"])
 def test_fired_points_land_on_their_destaggered_pixel(name):
     s = get_sensor(name)
     rng = np.random.default_rng(3)
