@@ -291,6 +291,21 @@ def ouster_table(
     )
 
 
+# whose driver conventions each preset follows (its point fields and ring numbering: io/point_layouts.py); kept
+# apart from the tables so that sensor dictionaries, and the digests of stores and simulations, do not change
+PRESET_VENDORS = {
+    "hdl64e-beams": "velodyne",
+    "vlp16-beams": "velodyne",
+    "vlp32c-beams": "velodyne",
+    "vls128-beams": "velodyne",
+    "pandar40p-beams": "hesai",
+    "os1-64-beams": "ouster",
+    "os1-128-beams": "ouster",
+    "os0-128-beams": "ouster",
+    "os2-128-beams": "ouster",
+}
+
+
 def published_tables() -> dict[str, tuple[BeamTable, int, float, str]]:
     """name -> (table, columns, max range in metres, description) of every preset with beams."""
     return {

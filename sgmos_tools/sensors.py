@@ -186,6 +186,22 @@ def _beam_presets() -> dict[str, Sensor]:
 PRESETS.update(_beam_presets())
 
 
+def sensor_vendor(sensor: Sensor) -> str | None:
+    """'velodyne', 'ouster' or 'hesai': whose driver conventions the sensor's logs follow; None when unknown.
+
+    A preset says it by name (beam_presets.PRESET_VENDORS); a table with Ouster's stagger or beam origin (an
+    Ouster metadata JSON) is Ouster; uniform sensors and other user tables are unknown.
+    """
+    from .beam_presets import PRESET_VENDORS
+
+    if sensor.beams is None:
+        return None
+    base = sensor.name.split("~")[0].split("@")[0]
+    if base in PRESET_VENDORS:
+        return PRESET_VENDORS[base]
+    return "ouster" if sensor.beams.staggered or sensor.beams.beam_origin_m > 0 else None
+
+
 def get_sensor(name_or_path: str | Path | Sensor) -> Sensor:
     """A preset by name (hdl64, vlp16, ...), or a user sensor from a TOML, YAML or JSON file."""
     if isinstance(name_or_path, Sensor):

@@ -196,6 +196,8 @@ class LogSource:
                 stamp=stamp,
                 labels=cloud.labels if labels_expected else None,
                 point_times=cloud.point_times,
+                ring=cloud.ring,
+                ring_order=cloud.ring_order,
             )
 
     def _warn_bad(self, bad: list[str]) -> None:

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from .atomic import atomic_open
+from .point_layouts import LAYOUTS, driver_columns
 from .pointcloud2 import PackedCloud, pack_cloud, scan_columns, seconds_to_ns
 from .ros_msgs import POINTCLOUD2, POSE_STAMPED, cloud_message, pose_message, schema_text, serialize
 from .source import Scan
@@ -116,11 +117,15 @@ class McapScanWriter:
         profile: str = "ros2",
         compression: str = "zstd",
         chunk_size: int = 1 << 20,
+        layout: str = "generic",
     ) -> None:
+        if layout not in LAYOUTS:
+            raise ValueError(f"layout must be one of {', '.join(LAYOUTS)}, not {layout!r}")
         self.path = Path(path)
         self.topic, self.frame_id = topic, frame_id
         self.pose_topic, self.world_frame = pose_topic, world_frame
         self.profile = profile
+        self.layout = layout
         self._log = McapLogWriter(path, profile=profile, compression=compression, chunk_size=chunk_size)
         self._count = 0
 
@@ -133,8 +138,22 @@ class McapScanWriter:
     def write(self, scan: Scan, pose: np.ndarray | None = None) -> None:
         """PointCloud2 with float32 x, y, z, intensity, float32 t (seconds relative to header.stamp, when
         scan.point_times is not None) and uint32 label (when scan.labels is not None); header.stamp = scan.stamp;
-        pose (4x4, LiDAR frame, world <- sensor) as geometry_msgs/msg/PoseStamped on pose_topic."""
-        self.write_cloud(pack_cloud(scan_columns(scan.points, scan.point_times, scan.labels)), scan.stamp)
+        pose (4x4, LiDAR frame, world <- sensor) as geometry_msgs/msg/PoseStamped on pose_topic.
+
+        A driver ``layout`` (point_layouts.py) writes that driver's fields instead (scan.ring is the driver's
+        ring), with header.stamp at the scan's first firing and the times counted from it; the pose keeps
+        scan.stamp."""
+        if self.layout == "generic":
+            self.write_cloud(pack_cloud(scan_columns(scan.points, scan.point_times, scan.labels)), scan.stamp)
+        else:
+            if scan.ring is None:
+                raise ValueError(f"a {self.layout} cloud needs the scan's rings")
+            t = None if scan.point_times is None else np.asarray(scan.point_times, dtype=np.float64)
+            first = float(t.min()) if t is not None and t.size else 0.0
+            header = scan.stamp + first
+            rel = None if t is None else t - first
+            cols = driver_columns(self.layout, scan.points, rel, scan.ring, header, scan.labels)
+            self.write_cloud(pack_cloud(cols), header)
         if pose is not None:
             self.write_pose(pose, scan.stamp)
 

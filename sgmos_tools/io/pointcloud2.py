@@ -14,7 +14,9 @@ Conventions of :func:`decode_cloud` (what drivers send, normalised):
   float fields seconds. Values above 1e6 s are absolute (UNIX) times and are made relative to the header stamp;
   smaller ones are taken as already relative to the header stamp (Ouster ``t``, Livox ``offset_time``,
   Velodyne ``time``). The result is seconds relative to the scan stamp handed in (header or log time).
-- ``label`` (any integer type) -> raw SemanticKITTI uint32 labels; ``ring`` -> beam index (for the sensor guess).
+- ``label`` (any integer type) -> raw SemanticKITTI uint32 labels; ``ring`` -> the driver's beam number, with
+  ``ring_order`` saying what it counts (point_layouts.py: Velodyne's ROS driver ranks beams by elevation, Ouster
+  numbers rows, Hesai laser lines).
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
+from .point_layouts import ring_order
 
 # sensor_msgs/PointField datatypes
 INT8, UINT8, INT16, UINT16, INT32, UINT32, FLOAT32, FLOAT64 = range(1, 9)
@@ -73,6 +76,7 @@ class DecodedCloud:
     ring: np.ndarray | None  # (N,) int32
     dropped: int = 0  # invalid (NaN / no-return) points removed
     warnings: list[str] = field(default_factory=list)
+    ring_order: str = "laser"  # what ``ring`` counts (point_layouts.RING_ORDERS)
 
 
 def _get(msg: Any, name: str) -> Any:
@@ -217,7 +221,8 @@ def decode_cloud(msg: Any, *, scan_stamp_ns: int | None = None) -> DecodedCloud:
     if "ring" in names:
         r = _column(arr, "ring")
         ring = (r if all_kept else r[keep]).astype(np.int32)
-    return DecodedCloud(points, times, labels, ring, dropped, warnings)
+    kinds = {k: arr.dtype.fields[k][0].base.str[1:] for k in names}
+    return DecodedCloud(points, times, labels, ring, dropped, warnings, ring_order(kinds))
 
 
 def pack_cloud(

@@ -17,6 +17,8 @@ class Scan:
     points: (N, 4) float32 x, y, z, intensity in the sensor frame, in the source's point order.
     stamp: scan time in seconds. labels: raw SemanticKITTI uint32 labels, when the source has them.
     point_times: (N,) float64 seconds relative to ``stamp`` (for deskewing), when the source has them.
+    ring: (N,) the driver's beam number of each point, when the source has one; ``ring_order`` says what it
+    counts ('laser', 'row' or 'ascending': io/point_layouts.py).
     """
 
     name: str
@@ -24,6 +26,8 @@ class Scan:
     stamp: float
     labels: np.ndarray | None = None
     point_times: np.ndarray | None = None
+    ring: np.ndarray | None = None
+    ring_order: str = "laser"
 
 
 @runtime_checkable

@@ -21,6 +21,7 @@ from ..errors import ConfigError
 from ..io.atomic import atomic_write_text
 from ..io.kitti import lidar_to_camera, write_bin, write_calib, write_label, write_poses, write_times
 from ..io.source import Scan
+from ..sensors import Sensor, sensor_vendor
 from .lidar import Noise, Simulator
 from .scene import build_scene
 
@@ -137,24 +138,28 @@ def write_sequence(
     noise: bool | Noise = True,
     sweep_motion: bool | None = None,
     firing: str = "auto",
+    point_fields: str = "auto",
     force: bool = False,
     on_frame: Callable[[int], None] | None = None,
 ) -> dict[str, Any]:
     """Simulate ``frames`` scans and write them as ``fmt`` ('kitti', 'mcap' or 'both'); returns a summary.
 
     A rerun with the same parameters resumes (KITTI scans already written are skipped; the MCAP log is atomic and
-    rewritten whole).
+    rewritten whole). ``point_fields``: the MCAP cloud's fields, 'auto' (the sensor's driver layout when its
+    vendor is known, else 'generic'), 'generic' (float32 t, no ring), or 'velodyne' / 'ouster' / 'hesai'
+    (io/point_layouts.py; such logs are stamped from LOG_EPOCH_S, as real logs carry UNIX times).
     """
     check_sequence_args(frames=frames, fmt=fmt, rate=rate)
     out = Path(out)
     scene = build_scene(seed, duration=frames / rate)
     noise_model = noise if isinstance(noise, Noise) else (Noise() if noise else Noise.off())
     sim = Simulator(scene, sensor, rate=rate, noise=noise_model, sweep_motion=sweep_motion, firing=firing)
+    layout = mcap_layout(sim.sensor, point_fields)
     kitti = KittiSequenceWriter(out, sim, frames, force=force) if fmt in {"kitti", "both"} else None
     mcap_path = out / "sim.mcap" if fmt in {"mcap", "both"} else None
     total_points, skipped = 0, 0
     with contextlib.ExitStack() as stack:
-        mcap = stack.enter_context(_mcap_writer(mcap_path)) if mcap_path is not None else None
+        mcap = stack.enter_context(_mcap_writer(mcap_path, layout)) if mcap_path is not None else None
         for i in range(frames):
             if kitti is not None and mcap is None and kitti.is_done(i):
                 skipped += 1
@@ -164,8 +169,7 @@ def write_sequence(
                 if kitti is not None:
                     kitti.write(i, f.points, f.labels)
                 if mcap is not None:
-                    scan = Scan(f"{i:06d}", f.points, f.stamp, labels=f.labels, point_times=f.point_times)
-                    mcap.write(scan, pose=f.pose)
+                    _write_mcap_frame(mcap, layout, sim, i, f)
             if on_frame is not None:
                 on_frame(i)
     poses = np.stack([sim.pose(i) for i in range(frames)])
@@ -183,11 +187,37 @@ def write_sequence(
     return summary
 
 
-def _mcap_writer(path: Path) -> Any:
+def mcap_layout(sensor: Sensor, point_fields: str = "auto") -> str:
+    """The point layout of a simulated MCAP log (see :func:`write_sequence`); a driver layout needs beams."""
+    from ..io.point_layouts import LAYOUTS
+
+    if point_fields == "auto":
+        return sensor_vendor(sensor) or "generic"
+    if point_fields not in LAYOUTS:
+        raise ConfigError(f"point fields must be auto or one of {', '.join(LAYOUTS)}, got {point_fields!r}")
+    if point_fields != "generic" and sensor.beams is None:
+        raise ConfigError(f"{point_fields} point fields need a sensor with a beam table (rings), not {sensor.name!r}")
+    return point_fields
+
+
+def _write_mcap_frame(mcap: Any, layout: str, sim: Simulator, i: int, f: Any) -> None:
+    """Frame ``f`` (scan ``i``) on the log: a driver layout gets the driver's rings and the log's epoch."""
+    from ..io.point_layouts import LOG_EPOCH_S, driver_ring
+
+    if layout == "generic":
+        scan = Scan(f"{i:06d}", f.points, f.stamp, labels=f.labels, point_times=f.point_times)
+    else:
+        ring = driver_ring(layout, f.ray % sim.sensor.H, sim.sensor.beams)
+        stamp = LOG_EPOCH_S + f.stamp
+        scan = Scan(f"{i:06d}", f.points, stamp, labels=f.labels, point_times=f.point_times, ring=ring)
+    mcap.write(scan, pose=f.pose)
+
+
+def _mcap_writer(path: Path, layout: str = "generic") -> Any:
     """The LOGS helper's McapScanWriter for a simulated log (points with labels and times, poses on /pose)."""
     from ..io.mcap_log import McapScanWriter
 
-    return McapScanWriter(path, topic="/points", frame_id="lidar", pose_topic="/pose", world_frame="map")
+    return McapScanWriter(path, topic="/points", frame_id="lidar", pose_topic="/pose", world_frame="map", layout=layout)
 
 
 def make_sequence(out: str | Path, frames: int = 20, sensor: str = "hdl64-512", seed: int = 0, **kwargs: Any) -> Path:
