@@ -2,8 +2,10 @@
 
 For each sensor (a ``*-beams`` preset) and seed: simulate a short drive, firing the beam table. ``--skew off``:
 each scan from one pose (KITTI layout); ``--skew on``: rolling shutter, written as an MCAP log with per-point
-times and the exact poses on /pose, which preprocess uses to deskew before projection (with ``dataset`` poses;
-with ``kiss-icp`` the scans stay skewed and only the odometry deskews internally). Projection: the table's uniform
+times and the exact poses on /pose, which preprocess uses to deskew before projection (with ``dataset`` poses
+the log's, with ``kiss-icp`` KISS-ICP's own motion estimate). ``--via-mcap`` writes the MCAP log with or without
+skew (the sensor's driver fields: Ouster ``t`` uint32 ns, Velodyne ``time``, Hesai ``timestamp``, and ``ring``),
+so the skew-free row goes through the same reader. Projection: the table's uniform
 image at ``--width`` columns (the geometric method and the demo network read uniform images). Then:
 the geometric method (moving IoU / precision / recall over all scans), the raw-resolution map without its
 moving points (SA / DA / AA, 0.05 m rule, ``--dilate`` as ``run`` uses), the demo SG-MOS checkpoint (64-beam
@@ -76,6 +78,7 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=20)
     ap.add_argument("--poses", nargs="+", default=["dataset"])
     ap.add_argument("--skew", choices=["off", "on"], default="off")
+    ap.add_argument("--via-mcap", action="store_true", help="Write and read an MCAP log even without skew.")
     ap.add_argument("--width", type=int, default=512)
     ap.add_argument("--dilate", type=float, default=0.3)
     ap.add_argument("--no-map", action="store_true")
@@ -86,15 +89,16 @@ def main() -> None:
     for name in a.sensors:
         sensor = get_sensor(name).with_projection("uniform").with_resolution(W=a.width)
         for seed in a.seeds:
-            raw = a.work / f"sim-{name}-{seed}-{a.frames}-{a.skew}"
+            mcap = a.skew == "on" or a.via_mcap
+            raw = a.work / f"sim-{name}-{seed}-{a.frames}-{a.skew}{'-mcap' if mcap else ''}"
             t0 = time.perf_counter()
             write_sequence(raw, frames=a.frames, sensor=name, seed=seed, sweep_motion=a.skew == "on",
-                           fmt="mcap" if a.skew == "on" else "kitti")  # fmt: skip
+                           fmt="mcap" if mcap else "kitti")  # fmt: skip
             sim_s = time.perf_counter() - t0
-            src = raw / "sim.mcap" if a.skew == "on" else raw / "sequences" / "00"
+            src = raw / "sim.mcap" if mcap else raw / "sequences" / "00"
             for poses in a.poses:
-                out = a.work / f"store-{name}-{seed}-{a.frames}-{a.skew}-{poses}-{a.width}"
-                kw = {"poses_topic": "/pose"} if (a.skew == "on" and poses == "dataset") else {"poses": poses}
+                out = a.work / f"store-{name}-{seed}-{a.frames}-{a.skew}-{poses}-{a.width}{'-mcap' if mcap else ''}"
+                kw = {"poses_topic": "/pose"} if (mcap and poses == "dataset") else {"poses": poses}
                 if a.only_network:
                     net = network_iou(src, Path(f"{out}-net"), sensor.H, kw)
                     print(json.dumps({"sensor": name, "seed": seed, "poses": poses, "network_iou": net}), flush=True)
@@ -105,6 +109,7 @@ def main() -> None:
                 t1 = time.perf_counter()
                 geo = segment_geometric(store)
                 row = {"sensor": name, "seed": seed, "poses": poses, "skew": a.skew, "image": f"{sensor.H}x{a.width}",
+                       "via": "mcap" if mcap else "kitti",
                        "deskewed": store.manifest.get("deskew", {}).get("scans", 0), "sim_s": round(sim_s, 1),
                        "geo_s_per_scan": round((time.perf_counter() - t1) / len(store), 2),
                        **score(store, geo.out_dir)}  # fmt: skip

@@ -70,18 +70,30 @@ def _checked(scan: Scan, sensor: Sensor) -> tuple[Scan, ScanCheck, str | None]:
     """
     check = check_scan(scan.points, sensor)
     pts, labels, times = scan.points, scan.labels, scan.point_times
+    ring = scan.ring if scan.ring is not None and np.shape(scan.ring) == (pts.shape[0],) else None
     if check.keep is not None:
         pts = pts[check.keep]
         labels = None if labels is None else labels[check.keep]
         if times is not None and np.shape(times)[:1] == check.keep.shape:
             times = np.asarray(times)[check.keep]
+        ring = None if ring is None else np.asarray(ring)[check.keep]
     clean, problem = sanitize_point_times(times, pts.shape[0])
     if clean is not None and problem is not None:
         first = float(np.min(times))
         clean = clean + (first if abs(first) <= MAX_SWEEP_S else 0.0)
     elif clean is not None:
         clean = np.asarray(times, dtype=np.float64)
-    return Scan(scan.name, pts, scan.stamp, labels=labels, point_times=clean), check, problem
+    out = Scan(scan.name, pts, scan.stamp, labels=labels, point_times=clean, ring=ring, ring_order=scan.ring_order)
+    return out, check, problem
+
+
+def _laser_ids(scan: Scan, sensor: Sensor) -> np.ndarray | None:
+    """The scan's driver rings as the laser ids the beam-aware projection takes its rows from (None: no rings)."""
+    if scan.ring is None or sensor.beams is None or sensor.projection != "beams":
+        return None
+    from sgmos_tools.io.point_layouts import ring_to_laser
+
+    return ring_to_laser(scan.ring, scan.ring_order, sensor.beams)
 
 
 def _load_pose_file(path: Path, n: int) -> np.ndarray:
@@ -149,6 +161,8 @@ def preprocess_source(
     points_ref = source.points_ref
     # a referenced source (KITTI .bin files) has no per-point times; its points stay referenced, never deskewed
     deskew_poses = known_poses if deskew == "auto" and points_ref is None else None
+    # with KISS-ICP poses the stored scan is deskewed with KISS-ICP's own motion estimate (_kiss_deskew_plan)
+    kiss_deskew = deskew == "auto" and points_ref is None and poses_source == "kiss-icp"
     params = {"source": source.describe(), "poses": poses_source}
     # a store written before (or with other) scan checks holds other points: resuming it would mix the two
     params["scan_checks"] = {"min_points": MIN_POINTS, "max_coord_m": MAX_COORD_M, "range_margin": RANGE_MARGIN}
@@ -175,9 +189,10 @@ def preprocess_source(
 
     deskewed: list[str] = []  # names of the deskewed scans (appended from worker threads)
 
-    def project_and_write(item: tuple[Scan, np.ndarray | None]) -> tuple[Scan, np.ndarray, bool, ScanCheck, str | None]:
+    def project_and_write(item: tuple[Scan, Any]) -> tuple[Scan, np.ndarray, bool, ScanCheck, str | None]:
         """Check, deskew, project and store one scan (runs on a worker thread; the numba kernel releases the GIL)."""
-        scan, twist = item
+        scan, motion = item
+        twist, to_end = motion if isinstance(motion, tuple) else (motion, False)
         n = scan.points.shape[0]
         if scan.labels is not None and scan.labels.shape[0] != n:
             raise InputError(source.path, f"scan {scan.name}: {scan.labels.shape[0]} labels for {n} points")
@@ -189,9 +204,10 @@ def preprocess_source(
         if twist is not None and scan.point_times is not None:
             from sgmos_tools.geometry.deskew import deskew as deskew_points
 
-            points, raw = deskew_points(scan.points, scan.point_times, twist), scan.points
+            ref = float(np.max(scan.point_times)) if to_end else 0.0  # KISS-ICP poses: the frame of the last firing
+            points, raw = deskew_points(scan.points, scan.point_times, twist, reference=ref), scan.points
             deskewed.append(scan.name)
-        proj = project(points, sensor)
+        proj = project(points, sensor, ring=_laser_ids(scan, sensor))
         writer.write_scan(
             scan.name,
             points=points,
@@ -210,14 +226,17 @@ def preprocess_source(
     with ThreadPoolExecutor(max_workers=threads) as pool, progress.task("preprocess", total=len(source)) as bar:
         # scans are read on this thread and projected ahead on the pool, a bounded number at a time; odometry and
         # the records consume them in order
-        items = _deskew_plan(iter(source), deskew_poses)
+        if kiss_deskew and odom is not None:
+            items = _kiss_deskew_plan(iter(source), sensor, odom)
+        else:
+            items = _deskew_plan(iter(source), deskew_poses)
         for scan, image, done, check, time_problem in _ordered(pool, project_and_write, items, depth=2 * threads):
             skipped += done
             checks.add(scan.name, check)
             checks.add_times(scan.name, time_problem, scan.point_times is not None)
             has_point_times |= scan.point_times is not None
             stats.add(image)
-            if odom is not None:
+            if odom is not None and not kiss_deskew:  # the KISS-ICP plan registered it before projection
                 odom.register(scan.points, scan.point_times)
                 if odom_plain is not None:
                     odom_plain.register(scan.points, scan.point_times)
@@ -249,6 +268,11 @@ def preprocess_source(
     extra: dict[str, Any] = {"drift": drift_report} if drift_report else {}
     if deskew_poses is not None:
         extra["deskew"] = {"method": f"constant twist from {poses_source} poses", "scans": len(deskewed)}
+    elif kiss_deskew:
+        extra["deskew"] = {
+            "method": "constant twist from KISS-ICP poses (previous to current scan), into the last firing's frame",
+            "scans": len(deskewed),
+        }
     store = writer.finalize(
         records,
         poses=final_poses,
@@ -291,6 +315,38 @@ def _deskew_plan(scans: Iterator[Scan], poses: np.ndarray | None) -> Iterator[tu
                 twist = twist_between(poses[0], poses[1], span) if span > 1e-4 else None
         prev = scan
         yield scan, twist
+
+
+def _kiss_deskew_plan(
+    scans: Iterator[Scan], sensor: Sensor, odom: Any
+) -> Iterator[tuple[Scan, tuple[np.ndarray | None, bool]]]:
+    """Each scan registered with KISS-ICP first, then with the twist of its estimated motion (None: leave it).
+
+    KISS-ICP's constant-velocity model: scan k moves as from pose k-1 to pose k over their stamps' interval; its
+    poses are the sensor frame of a scan's last firing (kiss-icp deskews to the end of the scan), so the scan is
+    deskewed into that frame. Scan 0 waits for scan 1 and takes its motion. Scans without times are left as
+    they are (KISS-ICP registers them undeskewed too).
+    """
+    from sgmos_tools.geometry.deskew import twist_between
+
+    held: Scan | None = None  # scan 0, until scan 1's pose gives it a motion
+    prev: Scan | None = None
+    for k, scan in enumerate(scans):
+        checked, _check, _problem = _checked(scan, sensor)
+        odom.register(checked.points, checked.point_times)
+        twist = None
+        if k > 0 and prev is not None and scan.stamp > prev.stamp:
+            twist = twist_between(odom.poses[k - 1], odom.poses[k], scan.stamp - prev.stamp)
+        if held is not None:
+            yield held, (twist if held.point_times is not None else None, True)
+            held = None
+        prev = scan
+        if k == 0:
+            held = scan
+            continue
+        yield scan, (twist if checked.point_times is not None else None, True)
+    if held is not None:
+        yield held, (None, True)
 
 
 def _ordered(pool: ThreadPoolExecutor, fn: Any, items: Iterator[Any], depth: int) -> Iterator[Any]:

@@ -129,3 +129,75 @@ def test_preprocess_deskews_with_dataset_poses_and_keeps_raw_points(tmp_path):
     off = preprocess_source(src, tmp_path / "off", sensor, poses="dataset", report_drift=False, deskew="off")
     assert "deskew" not in off.store.manifest
     assert np.array_equal(off.store.points(1), raw[1].points)
+
+
+class _SimSource:
+    """Rolling-shutter scans of the simulated town (per-point times relative to each stamp), or the same
+    scans without their times."""
+
+    kind = "test"
+    has_labels = False
+    points_ref = None
+
+    def __init__(self, path, frames, *, times=True):
+        self.path, self.frames, self.times = path, frames, times
+
+    def __len__(self):
+        return len(self.frames)
+
+    def __iter__(self):
+        from sgmos_tools.io.source import Scan
+
+        for i, f in enumerate(self.frames):
+            yield Scan(f"{i:06d}", f.points, f.stamp, point_times=f.point_times if self.times else None)
+
+    def dataset_poses(self):
+        return None
+
+    def describe(self):
+        return {"kind": "test", "times": self.times}
+
+
+def _skew_free(scene, f, reference):
+    """Every point of frame ``f`` in the sensor frame at ``f.stamp + reference``: the scene's own ego poses at each
+    firing instant (what a global-shutter sensor at that instant would report for the same surface points)."""
+    Ts = scene.ego_pose(f.stamp + f.point_times)
+    ref = np.linalg.inv(scene.ego_pose(np.array([f.stamp + reference]))[0])
+    p = np.concatenate([f.points[:, :3].astype(np.float64), np.ones((f.points.shape[0], 1))], axis=1)
+    return (ref @ np.einsum("nij,nj->ni", Ts, p).T).T[:, :3]
+
+
+def test_kiss_icp_poses_deskew_the_stored_scans(tmp_path):
+    """--poses kiss-icp with per-point times: each stored scan deskewed with KISS-ICP's constant-velocity motion
+    into the frame of its last firing (KISS-ICP's pose of the scan), raw points kept; without times, untouched.
+
+    Measured (os1-64-beams, seed 3, 8 scans, noise off, ~7 m/s): mean distance to the skew-free points 0.31 m
+    raw, 0.066 m deskewed (ratio 0.21; per scan 0.03-0.36 while KISS-ICP's velocity settles over the first scans).
+    """
+    from sgmos_tools.pipelines.preprocess import preprocess_source
+
+    from sgmos_tools.sensors import get_sensor
+    from sgmos_tools.sim import Simulator, build_scene
+    from sgmos_tools.sim.lidar import Noise
+
+    scene = build_scene(3, duration=0.8)
+    frames = [Simulator(scene, "os1-64-beams", noise=Noise.off()).render_frame(i) for i in range(8)]
+    sensor = get_sensor("os1-64-beams")
+    res = preprocess_source(_SimSource(tmp_path / "s", frames), tmp_path / "store", sensor, poses="kiss-icp", workers=1)
+    store = res.store
+    assert store.manifest["deskew"]["scans"] == 8 and "KISS-ICP" in store.manifest["deskew"]["method"]
+    raw_err, err, ratios = [], [], []
+    for i, f in enumerate(frames):
+        truth = _skew_free(scene, f, float(f.point_times.max()))
+        raw_err.append(np.linalg.norm(f.points[:, :3] - truth, axis=1).mean())
+        err.append(np.linalg.norm(store.points(i)[:, :3] - truth, axis=1).mean())
+        ratios.append(err[-1] / raw_err[-1])
+        assert np.array_equal(store.raw_points(i), f.points)
+    assert np.mean(raw_err) > 0.2  # the skew is real
+    assert np.mean(err) / np.mean(raw_err) < 0.3 and max(ratios) < 0.5, (raw_err, err)
+    plain = preprocess_source(
+        _SimSource(tmp_path / "s", frames, times=False), tmp_path / "plain", sensor, poses="kiss-icp", workers=1
+    )
+    assert plain.store.manifest["deskew"]["scans"] == 0
+    for i, f in enumerate(frames):
+        assert np.array_equal(plain.store.points(i), f.points)
