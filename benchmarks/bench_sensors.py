@@ -79,6 +79,9 @@ def main() -> None:
     ap.add_argument("--poses", nargs="+", default=["dataset"])
     ap.add_argument("--skew", choices=["off", "on"], default="off")
     ap.add_argument("--via-mcap", action="store_true", help="Write and read an MCAP log even without skew.")
+    ap.add_argument(
+        "--deskew", choices=["auto", "off"], default="auto", help="preprocess --deskew (off: stored skewed)."
+    )
     ap.add_argument("--width", type=int, default=512)
     ap.add_argument("--dilate", type=float, default=0.3)
     ap.add_argument("--no-map", action="store_true")
@@ -98,18 +101,19 @@ def main() -> None:
             src = raw / "sim.mcap" if mcap else raw / "sequences" / "00"
             for poses in a.poses:
                 out = a.work / f"store-{name}-{seed}-{a.frames}-{a.skew}-{poses}-{a.width}{'-mcap' if mcap else ''}"
+                out = out.with_name(out.name + ("-raw" if a.deskew == "off" else ""))
                 kw = {"poses_topic": "/pose"} if (mcap and poses == "dataset") else {"poses": poses}
                 if a.only_network:
                     net = network_iou(src, Path(f"{out}-net"), sensor.H, kw)
                     print(json.dumps({"sensor": name, "seed": seed, "poses": poses, "network_iou": net}), flush=True)
                     continue
-                (res,) = preprocess_input(src, out, sensor=sensor, workers=1, force=True, **kw)
+                (res,) = preprocess_input(src, out, sensor=sensor, workers=1, force=True, deskew=a.deskew, **kw)
                 store = res.store
                 shutil.rmtree(store.predictions_dir, ignore_errors=True)
                 t1 = time.perf_counter()
                 geo = segment_geometric(store)
                 row = {"sensor": name, "seed": seed, "poses": poses, "skew": a.skew, "image": f"{sensor.H}x{a.width}",
-                       "via": "mcap" if mcap else "kitti",
+                       "via": "mcap" if mcap else "kitti", "deskew": a.deskew,
                        "deskewed": store.manifest.get("deskew", {}).get("scans", 0), "sim_s": round(sim_s, 1),
                        "geo_s_per_scan": round((time.perf_counter() - t1) / len(store), 2),
                        **score(store, geo.out_dir)}  # fmt: skip
