@@ -87,13 +87,23 @@ def _checked(scan: Scan, sensor: Sensor) -> tuple[Scan, ScanCheck, str | None]:
     return out, check, problem
 
 
-def _laser_ids(scan: Scan, sensor: Sensor) -> np.ndarray | None:
-    """The scan's driver rings as the laser ids the beam-aware projection takes its rows from (None: no rings)."""
-    if scan.ring is None or sensor.beams is None or sensor.projection != "beams":
-        return None
+RING_AGREEMENT = 0.5  # share of points whose ring row lies within 2 rows of the nearest beam, below: ring ignored
+
+
+def _laser_ids(scan: Scan, sensor: Sensor, points: np.ndarray) -> tuple[np.ndarray | None, bool]:
+    """(the scan's driver rings as the laser ids the beam-aware projection takes its rows from, or None; whether
+    rings were ignored because their numbering does not fit the sensor's beams, e.g. another driver's)."""
+    if scan.ring is None or sensor.beams is None or sensor.projection != "beams" or points.shape[0] == 0:
+        return None, False
     from sgmos_tools.io.point_layouts import ring_to_laser
 
-    return ring_to_laser(scan.ring, scan.ring_order, sensor.beams)
+    laser = ring_to_laser(scan.ring, scan.ring_order, sensor.beams)
+    pick = np.linspace(0, points.shape[0] - 1, min(points.shape[0], 2000)).astype(np.int64)
+    near, by_ring = project(points[pick], sensor).row, project(points[pick], sensor, ring=laser[pick]).row
+    ok = (near >= 0) & (by_ring >= 0)
+    if ok.any() and np.mean(np.abs(near[ok] - by_ring[ok]) <= 2) < RING_AGREEMENT:
+        return None, True
+    return laser, False
 
 
 def _load_pose_file(path: Path, n: int) -> np.ndarray:
@@ -188,6 +198,7 @@ def preprocess_source(
     checks = ScanCheckLog(source.path.name)
 
     deskewed: list[str] = []  # names of the deskewed scans (appended from worker threads)
+    ring_misfits: list[str] = []  # scans whose ring numbering did not fit the beams (rows from the nearest beam)
 
     def project_and_write(item: tuple[Scan, Any]) -> tuple[Scan, np.ndarray, bool, ScanCheck, str | None]:
         """Check, deskew, project and store one scan (runs on a worker thread; the numba kernel releases the GIL)."""
@@ -207,7 +218,10 @@ def preprocess_source(
             ref = float(np.max(scan.point_times)) if to_end else 0.0  # KISS-ICP poses: the frame of the last firing
             points, raw = deskew_points(scan.points, scan.point_times, twist, reference=ref), scan.points
             deskewed.append(scan.name)
-        proj = project(points, sensor, ring=_laser_ids(scan, sensor))
+        laser, ring_ignored = _laser_ids(scan, sensor, points)
+        if ring_ignored:
+            ring_misfits.append(scan.name)
+        proj = project(points, sensor, ring=laser)
         writer.write_scan(
             scan.name,
             points=points,
@@ -248,6 +262,11 @@ def preprocess_source(
         raise InputError(source.path, "holds no scans")
     warnings.extend(getattr(source, "warnings", []))  # log sources: damage, duplicates, missing fields
     warnings.extend(checks.warnings())  # degenerate scans and point times: one summary each
+    if ring_misfits:
+        warnings.append(
+            f"{source.path.name}: the ring field of {len(ring_misfits)} scans (first {min(ring_misfits)}) does not "
+            f"fit the beams of sensor {sensor.name!r}; their rows come from the nearest beam"
+        )
     check_sensor = getattr(source, "check_sensor", None)
     if check_sensor is not None:
         warnings.extend(check_sensor(sensor))

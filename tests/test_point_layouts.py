@@ -52,11 +52,22 @@ def test_layouts_are_told_apart_by_their_fields():
     assert mcap_layout(get_sensor("hdl64-512")) == "generic" and mcap_layout(get_sensor("os1-128-beams")) == "ouster"
 
 
+def _tilt_up(points: np.ndarray, rows: np.ndarray, elevation: tuple[float, ...]) -> np.ndarray:
+    """The points turned up about the sensor by 0.7 of the gap from their beam to the beam above."""
+    el = np.radians(np.asarray(elevation))
+    gap = np.where(rows > 0, el[np.maximum(rows - 1, 0)] - el[rows], el[0] - el[1])
+    p = points.astype(np.float64)
+    r, rho = np.linalg.norm(p[:, :3], axis=1), np.hypot(p[:, 0], p[:, 1])
+    e, yaw = np.arctan2(p[:, 2], rho) + 0.7 * gap, np.arctan2(p[:, 1], p[:, 0])
+    out = np.stack([r * np.cos(e) * np.cos(yaw), r * np.cos(e) * np.sin(yaw), r * np.sin(e), p[:, 3]], axis=1)
+    return out.astype(np.float32)
+
+
 @pytest.mark.parametrize("layout", sorted(LAYOUT_SENSORS))
 def test_driver_fields_round_trip_times_and_ring_rows(scene, tmp_path: Path, layout: str):
     """Write a rolling-shutter scan pair in the driver's layout -> preprocess: times from the first firing, and
-    every point in the row of the beam that fired it. The points are lifted 0.4 m off their beams first, so the
-    nearest beam is wrong for many of them and only the ring can give the row."""
+    every point in the row of the beam that fired it. The points are tilted up by 0.7 of the gap to the beam
+    above first, so the nearest beam is the wrong one for most of them and only the ring can give the row."""
     name = LAYOUT_SENSORS[layout]
     sensor = get_sensor(name)
     sim = Simulator(scene, name, noise=Noise.off())
@@ -65,7 +76,7 @@ def test_driver_fields_round_trip_times_and_ring_rows(scene, tmp_path: Path, lay
     with McapScanWriter(log, layout=layout) as w:
         for i, f in enumerate(frames):
             ring = driver_ring(layout, f.ray % sensor.H, sensor.beams)
-            lifted = f.points + np.array([0.0, 0.0, 0.4, 0.0], dtype=np.float32)
+            lifted = _tilt_up(f.points, f.ray % sensor.H, sensor.beams.elevation)
             w.write(Scan(f"{i:06d}", lifted, LOG_EPOCH_S + f.stamp, point_times=f.point_times, ring=ring), f.pose)
     (res,) = preprocess_input(log, tmp_path / "store", sensor=name, poses_topic="/pose", workers=1)
     store = res.store
@@ -79,7 +90,7 @@ def test_driver_fields_round_trip_times_and_ring_rows(scene, tmp_path: Path, lay
         assert ok.mean() > 0.999
         np.testing.assert_array_equal(row[ok], (f.ray % sensor.H)[ok])  # the fired beam's row, from the ring
         off_beam += float(np.mean(project(store.points(i), sensor).row[ok] != row[ok])) / 2
-    assert off_beam > 0.1  # without the ring a tenth or more of the points would change rows
+    assert off_beam > 0.85  # measured 0.90-0.94: without the ring nearly every point would change rows
 
 
 def test_simulated_mcap_writes_the_sensors_driver_fields(tmp_path: Path):
@@ -93,3 +104,22 @@ def test_simulated_mcap_writes_the_sensors_driver_fields(tmp_path: Path):
                       "label": 6}  # fmt: skip
     stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
     assert stamp == pytest.approx(LOG_EPOCH_S - 0.05, abs=1e-6)  # scan 0's first column fires half a turn early
+
+
+def test_rings_numbered_another_way_are_ignored_with_a_warning(scene, tmp_path: Path):
+    """Velodyne fields whose ring counts rows top-down (not the ROS driver's bottom-up): mirrored rows would
+    follow, so preprocess warns and takes the rows from the nearest beam instead."""
+    sensor = get_sensor("vlp16-beams")
+    sim = Simulator(scene, "vlp16-beams", noise=Noise.off())
+    frames = [sim.render_frame(i) for i in range(2)]
+    log = tmp_path / "drive.mcap"
+    with McapScanWriter(log, layout="velodyne") as w:
+        for i, f in enumerate(frames):
+            wrong = driver_ring("ouster", f.ray % sensor.H, sensor.beams)
+            w.write(Scan(f"{i:06d}", f.points, LOG_EPOCH_S + f.stamp, point_times=f.point_times, ring=wrong), f.pose)
+    (res,) = preprocess_input(log, tmp_path / "store", sensor="vlp16-beams", poses_topic="/pose", workers=1)
+    assert any("ring field of 2 scans" in w and "nearest beam" in w for w in res.warnings), res.warnings
+    for i, f in enumerate(frames):
+        row, _col = res.store.pixels(i)
+        ok = row >= 0
+        assert ok.mean() > 0.999 and np.array_equal(row[ok], (f.ray % sensor.H)[ok])
