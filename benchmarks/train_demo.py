@@ -1,15 +1,25 @@
-"""Reproduce the demo checkpoint: SG-MOS (SalsaNext width 8) trained on simulated sequences at 64 x 512 on the CPU.
+"""Reproduce the demo checkpoint: SG-MOS (SalsaNext width 8) at 64 x 512, trained on the CPU on scans the simulator
+fires with real beam tables (several sensor models and towns), all projected into the checkpoint's image.
 
-1. render training, validation and held-out test sequences from the simulator (different seeds, so different towns
-   and traffic),
-2. train the semantic module on the 20-class labels (--stage semantic),
-3. train the MOS module with the semantic module frozen (--stage mos --init), then continue (--resume) with two
-   more training sequences,
-4. segment the held-out sequence with the checkpoint and evaluate it (point-level moving IoU after the kNN vote).
+1. render each training sequence ``SENSOR:SEED`` by firing that sensor's beam table (one pose per scan, noise on,
+   as `sgmos-tools simulate` writes it) and preprocess it like a user would (`preprocess --poses dataset`) into the
+   checkpoint's sensor, the paper's uniform HDL-64 projection ``hdl64-512``: a sensor with fewer or other beams
+   simply fills fewer rows; a ``*-beams`` name fires the table, a uniform preset (``hdl64-512``) the old grid,
+2. train the semantic module on the 20-class labels (--stage semantic; from ``--init`` when given),
+3. train the MOS module with the semantic module frozen (--stage mos), best validation epoch kept,
+4. report: segment held-out seeds of every ``--report-sensors`` model (the trained ones and sensors never seen in
+   training) with the new checkpoint and with ``--compare`` checkpoints; point-level moving IoU / precision /
+   recall after the kNN vote, one confusion matrix per sensor over its seeds.
 
-    python benchmarks/train_demo.py --work out/demo --out sgmos_tools/assets/sgmos-demo-hdl64-512.pt
+Every step resumes: a rendered or preprocessed sequence is reused, a training stage continues from its per-epoch
+state file (written atomically by the training loop), so a rerun after an interruption loses at most one epoch.
 
-Prints one JSON summary (also written to WORK/result.json).
+    git show 8499a2e:sgmos_tools/assets/sgmos-demo-hdl64-512.pt > out/demo/previous.pt
+    python benchmarks/train_demo.py --work out/demo --init out/demo/previous.pt --compare out/demo/previous.pt \
+        --out sgmos_tools/assets/sgmos-demo-hdl64-512.pt
+
+``--report-only`` skips training and reports ``--out`` (and ``--compare``). Prints one JSON summary (also written
+to WORK/result.json).
 """
 
 from __future__ import annotations
@@ -19,6 +29,41 @@ import json
 import time
 from pathlib import Path
 from typing import Any
+
+TRAIN = ["hdl64e-beams:1", "vlp32c-beams:2", "os1-64-beams:3", "os1-128-beams:4", "pandar40p-beams:5",
+         "hdl64e-beams:6"]  # fmt: skip
+REPORT_SENSORS = ["hdl64e-beams", "vlp32c-beams", "os1-128-beams", "pandar40p-beams", "vlp16-beams", "os0-128-beams"]
+
+
+def parse_spec(spec: str) -> tuple[str, int]:
+    """``SENSOR:SEED`` -> (sensor, seed)."""
+    name, _, seed = spec.rpartition(":")
+    if not name or not seed.isdigit():
+        raise SystemExit(f"error: {spec!r}: expected SENSOR:SEED, e.g. hdl64e-beams:1")
+    return name, int(seed)
+
+
+def fired_store(work: Path, fire: str, seed: int, frames: int, sensor: str) -> Any:
+    """Fire ``fire`` through the town of ``seed`` (``frames`` scans) and preprocess it into ``sensor``'s image
+    with the exact poses; a complete store from an earlier run is reused."""
+    from sgmos_tools.pipelines.preprocess import preprocess_input
+
+    from sgmos_tools.errors import StoreError
+    from sgmos_tools.sim.writer import write_sequence
+    from sgmos_tools.store import open_store
+
+    out = work / f"store-{fire}-{seed}-{frames}-{sensor}"
+    if (out / "manifest.json").is_file():
+        try:
+            done = open_store(out)
+            if len(done) == frames:
+                return done
+        except StoreError:
+            pass
+    raw = work / f"sim-{fire}-{seed}-{frames}"
+    write_sequence(raw, frames=frames, sensor=fire, seed=seed, sweep_motion=False, fmt="kitti")  # resumes
+    (res,) = preprocess_input(raw / "sequences" / "00", out, sensor=sensor, poses="dataset", workers=1, force=True)
+    return res.store
 
 
 def run_stage(stores: list[Path], ckpt: Path, **kw: Any) -> Any:
@@ -34,16 +79,20 @@ def run_stage(stores: list[Path], ckpt: Path, **kw: Any) -> Any:
 
 
 def record_simulation(src: Path, dst: Path, args: argparse.Namespace) -> None:
-    """Copy the checkpoint with the simulated data it was trained on written into its provenance."""
+    """Copy the checkpoint with the simulated data it was trained on written into its provenance (atomically)."""
     from sgmos_tools.models.checkpoint import load_checkpoint, save_checkpoint
 
     model, meta = load_checkpoint(src)
+    train = [parse_spec(s) for s in args.train]
     sim = {
         "sensor": args.sensor,
-        "train_seeds": args.train_seeds + list(args.more_seeds),
+        "fired": sorted({name for name, _ in train}),
+        "train": [f"{name}:{seed}" for name, seed in train],
+        "train_seeds": sorted({seed for _, seed in train}),
         "frames": args.frames,
-        "val_seed": args.val_seed,
-        "test_seed": args.test_seed,
+        "val": args.val,
+        "val_seed": parse_spec(args.val)[1],
+        "init": Path(args.init).name if args.init else None,
         "script": "benchmarks/train_demo.py",
     }
     prov = {**meta["provenance"], "simulated": sim}
@@ -53,22 +102,68 @@ def record_simulation(src: Path, dst: Path, args: argparse.Namespace) -> None:
     save_checkpoint(dst, model, provenance=prov)
 
 
+def report(args: argparse.Namespace, checkpoints: dict[str, Path]) -> dict[str, Any]:
+    """Moving IoU / precision / recall of each checkpoint per report sensor, pooled over the held-out seeds."""
+    from sgmos_tools.pipelines.segment import segment_store
+
+    from sgmos_tools.io.predictions import read_prediction
+    from sgmos_tools.metrics import ConfusionMOS
+
+    trained = {parse_spec(s)[0] for s in args.train}
+    rows = []
+    for fire in args.report_sensors:
+        confs = {label: ConfusionMOS() for label in checkpoints}
+        per_seed: dict[str, dict[str, float]] = {label: {} for label in checkpoints}
+        for seed in args.report_seeds:
+            store = fired_store(args.work, fire, seed, args.report_frames, args.sensor)
+            for label, ckpt in checkpoints.items():
+                pred = args.work / f"pred-{label}-{fire}-{seed}-{args.report_frames}"
+                segment_store(store, pred, model_path=ckpt, device=args.device, batch=args.batch, force=True)
+                conf = ConfusionMOS()
+                for i, name in enumerate(store.names):
+                    conf.add(read_prediction(pred, name, expected=store.num_points(i)), store.labels(i))
+                per_seed[label][str(seed)] = conf.as_dict()["iou_moving"]
+                confs[label].merge(conf)
+        row: dict[str, Any] = {"sensor": fire, "in_training": fire in trained, "seeds": args.report_seeds}
+        for label, conf in confs.items():
+            d = conf.as_dict()
+            row[label] = {k: d[k] for k in ("iou_moving", "precision", "recall", "gt_moving")}
+            row[label]["iou_moving_per_seed"] = per_seed[label]
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    return {"frames": args.report_frames, "seeds": args.report_seeds, "rows": rows}
+
+
+def markdown(rep: dict[str, Any], labels: list[str]) -> str:
+    """The report as a README table: one row per sensor, IoU / precision / recall per checkpoint."""
+    head = "| fired sensor (held-out seeds " + ", ".join(map(str, rep["seeds"])) + f", {rep['frames']} scans each) | "
+    head += " | ".join(f"{lb} IoU / P / R %" for lb in labels) + " |"
+    lines = [head, "|---|" + "---|" * len(labels)]
+    for r in rep["rows"]:
+        name = r["sensor"] + ("" if r["in_training"] else " (sensor held out)")
+        cells = [" / ".join(f"{100 * r[lb][k]:.1f}" for k in ("iou_moving", "precision", "recall")) for lb in labels]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--work", type=Path, default=Path("out/demo"))
     ap.add_argument("--out", type=Path, default=Path("out/demo/sgmos-demo-hdl64-512.pt"))
-    ap.add_argument("--train-seeds", type=int, nargs="+", default=[1, 2, 3])
-    ap.add_argument("--more-seeds", type=int, nargs="*", default=[4, 5], help="sequences added for phase 2")
-    ap.add_argument("--more-epochs", type=int, default=10, help="MOS epochs of phase 2 (all training seeds)")
-    ap.add_argument("--val-seed", type=int, default=11)
-    ap.add_argument("--test-seed", type=int, default=21)
-    ap.add_argument("--frames", type=int, default=40, help="scans per training sequence")
-    ap.add_argument("--val-frames", type=int, default=20)
-    ap.add_argument("--test-frames", type=int, default=40)
-    ap.add_argument("--sensor", default="hdl64-512")
+    ap.add_argument("--train", nargs="+", default=TRAIN, help="training sequences as SENSOR:SEED (fired sensor)")
+    ap.add_argument("--val", default="hdl64e-beams:11", help="validation sequence SENSOR:SEED (best epoch kept)")
+    ap.add_argument("--frames", type=int, default=30, help="scans per training sequence")
+    ap.add_argument("--val-frames", type=int, default=16)
+    ap.add_argument("--report-sensors", nargs="+", default=REPORT_SENSORS)
+    ap.add_argument("--report-seeds", type=int, nargs="+", default=[7, 21], help="held-out seeds for the report")
+    ap.add_argument("--report-frames", type=int, default=20)
+    ap.add_argument("--compare", type=Path, nargs="*", default=[], help="other checkpoints to report beside it")
+    ap.add_argument("--report-only", action="store_true", help="report --out (and --compare), train nothing")
+    ap.add_argument("--sensor", default="hdl64-512", help="the checkpoint's sensor: every scan is projected into it")
+    ap.add_argument("--init", type=Path, default=None, help="start from this checkpoint (else from scratch)")
     ap.add_argument("--width", type=int, default=8)
-    ap.add_argument("--semantic-epochs", type=int, default=3)
-    ap.add_argument("--epochs", type=int, default=10, help="MOS epochs")
+    ap.add_argument("--semantic-epochs", type=int, default=2)
+    ap.add_argument("--epochs", type=int, default=12, help="MOS epochs")
     ap.add_argument("--lr", type=float, default=0.01)
     ap.add_argument("--batch", type=int, default=4)
     ap.add_argument("--workers", type=int, default=1)
@@ -76,89 +171,64 @@ def main() -> None:
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
+    train_specs = [parse_spec(s) for s in args.train]
+    val_spec = parse_spec(args.val)
+    held = set(args.report_seeds) & ({s for _, s in train_specs} | {val_spec[1]})
+    if held:
+        raise SystemExit(f"error: report seeds {sorted(held)} are also training or validation seeds")
 
     import torch
-    from sgmos_tools.pipelines.evaluate import evaluate_predictions
     from sgmos_tools.pipelines.progress import RichProgress
-    from sgmos_tools.pipelines.segment import segment_store
-
-    from sgmos_tools.training.simdata import simulated_store
 
     torch.set_num_threads(args.threads)
     progress = RichProgress()
     work = args.work
+    work.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    train_stores = [
-        simulated_store(work / f"train-{s}", seed=s, frames=args.frames, sensor=args.sensor).root
-        for s in args.train_seeds
-    ]
-    val = simulated_store(work / f"val-{args.val_seed}", seed=args.val_seed, frames=args.val_frames, sensor=args.sensor)
-    test = simulated_store(
-        work / f"test-{args.test_seed}", seed=args.test_seed, frames=args.test_frames, sensor=args.sensor
-    )
-    t_data = time.perf_counter() - t0
-    common = {
-        "batch": args.batch,
-        "workers": args.workers,
-        "device": args.device,
-        "lr": args.lr,
-        "seed": args.seed,
-        "progress": progress,
-    }
-    sem_ckpt = work / "semantic.pt"
-    t1 = time.perf_counter()
-    sem = run_stage(
-        train_stores,
-        sem_ckpt,
-        val=val.root,
-        epochs=args.semantic_epochs,
-        stage="semantic",
-        width=args.width,
-        **common,
-    )
-    t_sem = time.perf_counter() - t1
-    t2 = time.perf_counter()
-    mos_ckpt = work / "mos.pt"
-    mos = run_stage(train_stores, mos_ckpt, val=val.root, epochs=args.epochs, stage="mos", init=sem_ckpt, **common)
-    if args.more_seeds and args.more_epochs:
-        more = [
-            simulated_store(work / f"train-{s}", seed=s, frames=args.frames, sensor=args.sensor).root
-            for s in args.more_seeds
-        ]
-        mos = run_stage(
-            train_stores + more, mos_ckpt, val=val.root, epochs=args.epochs + args.more_epochs, stage="mos", **common
-        )
-    t_mos = time.perf_counter() - t2
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    record_simulation(mos_ckpt, args.out, args)
-    pred = work / f"pred-{args.test_seed}"
+    result: dict[str, Any] = {"checkpoint": str(args.out), "sensor": args.sensor, "threads": args.threads}
+    if not args.report_only:
+        train_stores = [fired_store(work, n, s, args.frames, args.sensor).root for n, s in train_specs]
+        val = fired_store(work, *val_spec, args.val_frames, args.sensor)
+        t_data = time.perf_counter() - t0
+        common = {"batch": args.batch, "workers": args.workers, "device": args.device, "lr": args.lr,
+                  "seed": args.seed, "progress": progress}  # fmt: skip
+        sem_ckpt = work / "semantic.pt"
+        t1 = time.perf_counter()
+        sem = run_stage(train_stores, sem_ckpt, val=val.root, epochs=args.semantic_epochs, stage="semantic",
+                        width=args.width, init=args.init, **common)  # fmt: skip
+        t_sem = time.perf_counter() - t1
+        t2 = time.perf_counter()
+        mos_ckpt = work / "mos.pt"
+        mos = run_stage(train_stores, mos_ckpt, val=val.root, epochs=args.epochs, stage="mos", init=sem_ckpt, **common)
+        t_mos = time.perf_counter() - t2
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        record_simulation(mos_ckpt, args.out, args)
+        result |= {
+            "checkpoint_bytes": args.out.stat().st_size,
+            "train": args.train,
+            "frames": args.frames,
+            "val": {"spec": args.val, "frames": args.val_frames},
+            "init": str(args.init) if args.init else None,
+            "semantic": {"epochs": args.semantic_epochs, "best_val_miou_pixel": sem.best_val, "seconds": round(t_sem)},
+            "mos": {
+                "epochs": args.epochs,
+                "best_val_iou_moving": mos.best_val,
+                "best_epoch": mos.best_epoch,
+                "history": mos.history,
+                "seconds": round(t_mos),
+            },
+            "seconds_data": round(t_data),
+        }
+        (work / "train-result.json").write_text(json.dumps(result, indent=1) + "\n")
+    checkpoints = {"new": args.out} | {f"compare-{i}": p for i, p in enumerate(args.compare)}
     t3 = time.perf_counter()
-    seg = segment_store(test, pred, model_path=args.out, device=args.device, batch=args.batch, force=True)
-    t_seg = time.perf_counter() - t3
-    ev = evaluate_predictions(pred, test.root)
-    result = {
-        "checkpoint": str(args.out),
-        "checkpoint_bytes": args.out.stat().st_size,
-        "sensor": args.sensor,
-        "width": args.width,
-        "train": {"seeds": args.train_seeds, "more_seeds": args.more_seeds, "frames": args.frames},
-        "val": {"seed": args.val_seed, "frames": args.val_frames},
-        "test": {"seed": args.test_seed, "frames": args.test_frames},
-        "semantic": {"epochs": args.semantic_epochs, "best_val_miou_pixel": sem.best_val, "seconds": round(t_sem)},
-        "mos": {
-            "epochs": args.epochs + (args.more_epochs if args.more_seeds else 0),
-            "best_val_iou_moving": mos.best_val,
-            "best_epoch": mos.best_epoch,
-            "history": mos.history,
-            "seconds": round(t_mos),
-        },
-        "test_result": ev.overall.as_dict(),
-        "segment_scans_per_s": round(seg.scans_per_second, 2),
-        "seconds": {"data": round(t_data), "segment": round(t_seg), "total": round(time.perf_counter() - t0)},
-        "threads": args.threads,
-    }
+    result["report"] = report(args, checkpoints)
+    result["report"]["checkpoints"] = {k: str(v) for k, v in checkpoints.items()}
+    result["seconds_report"] = round(time.perf_counter() - t3)
+    result["seconds_total"] = round(time.perf_counter() - t0)
     (work / "result.json").write_text(json.dumps(result, indent=1) + "\n")
-    print(json.dumps({k: v for k, v in result.items() if k != "mos"} | {"mos_best": mos.best_val}, indent=1))
+    print(markdown(result["report"], list(checkpoints)))
+    print(json.dumps({k: v for k, v in result.items() if k not in {"mos", "report"}}, indent=1))
 
 
 if __name__ == "__main__":
