@@ -163,7 +163,7 @@ def main() -> None:
     ap.add_argument("--init", type=Path, default=None, help="start from this checkpoint (else from scratch)")
     ap.add_argument("--width", type=int, default=8)
     ap.add_argument("--semantic-epochs", type=int, default=2)
-    ap.add_argument("--epochs", type=int, default=12, help="MOS epochs")
+    ap.add_argument("--epochs", type=int, default=6, help="MOS epochs (the shipped checkpoint: 6)")
     ap.add_argument("--lr", type=float, default=0.01)
     ap.add_argument("--batch", type=int, default=4)
     ap.add_argument("--workers", type=int, default=1)
