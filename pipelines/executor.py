@@ -172,15 +172,24 @@ class RayExecutor(_Base):
         self.max_retries = max_retries
         self.gpus_per_task = gpus_per_task
         self._started = False
+        self._cluster: Any = None  # the local Ray this executor started (None: joined one)
         if not ray.is_initialized():
             env = {k: v for k, v in os.environ.items() if k == FAULT_ENV}
             kwargs: dict[str, Any] = {"address": address, "include_dashboard": False, "log_to_driver": False}
             if env:
                 kwargs["runtime_env"] = {"env_vars": env}
-            try:
-                ray.init(**kwargs)
-            except ConnectionError as e:
-                raise ConfigError(f"cannot reach the Ray cluster at {address!r}: {e}") from None
+            if address is None:  # a local Ray with fixed agent ports: a plain ray.init() can abort under load
+                from .ray_local import local_gpus, start_local_ray
+
+                kwargs.pop("address")
+                kwargs.pop("include_dashboard")
+                gpus = local_gpus() if gpus_per_task > 0 else 0
+                self._cluster = start_local_ray(ray, num_gpus=gpus, init_kwargs=kwargs)
+            else:
+                try:
+                    ray.init(**kwargs)
+                except ConnectionError as e:
+                    raise ConfigError(f"cannot reach the Ray cluster at {address!r}: {e}") from None
             self._started = True
         self._remote = ray.remote(run_task)
 
@@ -216,6 +225,9 @@ class RayExecutor(_Base):
         if self._started:
             self.ray.shutdown()
             self._started = False
+        if self._cluster is not None:
+            self._cluster.shutdown()
+            self._cluster = None
 
 
 Executor = SerialExecutor | ProcessExecutor | RayExecutor
