@@ -40,3 +40,38 @@ def test_exact_distance_is_within_and_empty_inputs() -> None:
     np.testing.assert_array_equal(RadiusIndex(ref, 0.25).within(q), [True, False, True])
     assert RadiusIndex(np.zeros((0, 3)), 0.1).within(q).tolist() == [False] * 3
     assert RadiusIndex(ref, 0.1).within(np.zeros((0, 3))).shape == (0,)
+
+
+def _case(seed: int) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    ref = rng.uniform(-1.0, 1.0, (2000, 3)) * [3.0, 3.0, 0.4] + [-50.0, 20.0, 1.0]
+    q = np.concatenate([ref[::4] + rng.normal(0.0, 0.03, (500, 3)), rng.uniform(-3.0, 3.0, (1500, 3)) + [-50, 20, 1]])
+    return ref, q
+
+
+def test_dilated_index_answers_as_the_plain_one_and_brute_force() -> None:
+    ref, q = _case(11)
+    q = np.concatenate([q, [[np.nan, 0.0, 0.0], [1e9, 1e9, 1e9], [-1e9, 0.0, 0.0]]])
+    for radius in (0.05, 0.2):
+        want = _brute(ref, np.nan_to_num(q, nan=1e12), radius)
+        np.testing.assert_array_equal(RadiusIndex(ref, radius, dilated=True).within(q), want)
+        np.testing.assert_array_equal(RadiusIndex(ref, radius).within(q), want)
+        assert 50 < want.sum() < want.size - 50
+
+
+def test_nearest_query_and_min_squared_distance_equal_brute_force() -> None:
+    ref, q = _case(12)
+    q = np.concatenate([q, q[:40]])  # exact duplicates: the lower query index must win the tie
+    radius = 0.06
+    d2 = ((ref[:, None, :] - q[None, :, :]) ** 2).sum(axis=2)  # (ref, query), the kernels' own sum order
+    d2 = np.where(d2 <= radius * radius, d2, np.inf)
+    want_d2, want_i = d2.min(axis=1), np.where(np.isfinite(d2.min(axis=1)), d2.argmin(axis=1), -1)
+    index = RadiusIndex(ref, radius)
+    got_d2, got_i = index.nearest_query(q)
+    np.testing.assert_array_equal(got_d2, want_d2)
+    np.testing.assert_array_equal(got_i, want_i)
+    assert 100 < np.isfinite(want_d2).sum() < ref.shape[0] - 100
+    out = np.full(ref.shape[0], np.inf)
+    for part in np.array_split(q, 3):  # scan by scan, as evaluate-map's second pass does
+        RadiusIndex(ref, radius, dilated=True).min_squared_distance(part, out)
+    np.testing.assert_array_equal(out, want_d2)

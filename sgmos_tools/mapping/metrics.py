@@ -43,7 +43,7 @@ class MapScorer:
         self.static = self.static_kept = self.dynamic = self.dynamic_kept = 0
         self._dynamic_parts: list[np.ndarray] = []
         self._cand: np.ndarray | None = None  # map points within radius of a dynamic point
-        self._cand_nns: Any = None
+        self._cand_index: RadiusIndex | None = None  # the candidates, for the second pass
 
     def add(self, world_xyz: np.ndarray, dynamic: np.ndarray) -> None:
         """One scan's ground-truth points (world frame) and their dynamic flags."""
@@ -60,24 +60,19 @@ class MapScorer:
 
     def _candidates(self) -> None:
         """Nearest dynamic point (squared distance, index) of every map point within the radius of one."""
-        import open3d as o3d
-
         self._cand = np.zeros(0, dtype=np.int64)
         self._d_dyn = np.zeros(0)
         self._i_dyn = np.zeros(0, dtype=np.int64)
         if not self._dynamic_parts or self.map_xyz.shape[0] == 0:
             return
-        dyn = o3d.core.nns.NearestNeighborSearch(o3d.core.Tensor(np.concatenate(self._dynamic_parts)))
-        dyn.hybrid_index(self.radius)
-        idx, d2, counts = dyn.hybrid_search(o3d.core.Tensor(self.map_xyz), self.radius, 1)
-        hit = counts.numpy().reshape(-1) > 0
-        self._cand = np.flatnonzero(hit)
-        self._d_dyn = d2.numpy().reshape(-1)[hit].astype(np.float64)
-        self._i_dyn = idx.numpy().reshape(-1)[hit].astype(np.int64)
+        # the few dynamic points search the map's index (not the whole map a dynamic index)
+        d2, idx = self._index.nearest_query(np.concatenate(self._dynamic_parts))
+        self._cand = np.flatnonzero(idx >= 0)
+        self._d_dyn = d2[self._cand]
+        self._i_dyn = idx[self._cand]
         self._d_static = np.full(self._cand.size, np.inf)
         if self._cand.size:
-            self._cand_nns = o3d.core.nns.NearestNeighborSearch(o3d.core.Tensor(self.map_xyz[self._cand]))
-            self._cand_nns.fixed_radius_index(self.radius)
+            self._cand_index = RadiusIndex(self.map_xyz[self._cand], self.radius, dilated=True)
 
     @property
     def needs_second_pass(self) -> bool:
@@ -88,13 +83,10 @@ class MapScorer:
 
     def add_static(self, world_xyz: np.ndarray) -> None:
         """Second pass: one scan's static ground-truth points, to find the static distance of the candidates."""
-        import open3d as o3d
-
         if not self.needs_second_pass or world_xyz.shape[0] == 0:
             return
-        q = o3d.core.Tensor(native_array(world_xyz, "static points", dtype=np.float64, shape=(None, 3), finite=True))
-        idx, d2, _ = self._cand_nns.fixed_radius_search(q, self.radius)
-        np.minimum.at(self._d_static, idx.numpy().astype(np.int64), d2.numpy().astype(np.float64))
+        q = native_array(world_xyz, "static points", dtype=np.float64, shape=(None, 3), finite=True)
+        self._cand_index.min_squared_distance(q, self._d_static)
 
     def result(self) -> dict[str, Any]:
         """Counts and scores in percent (None where a class has no ground-truth point)."""

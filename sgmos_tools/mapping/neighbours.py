@@ -1,8 +1,10 @@
-"""Fixed-radius neighbour tests: a sorted grid of radius-sized cells searched by a parallel numba kernel, float64.
+"""Fixed-radius neighbour tests: a hashed grid of radius-sized cells searched by parallel numba kernels, float64.
 
 Every reference point goes into the cell ``floor((p - origin) / radius)``; a query has a neighbour within the radius
 only in its own cell or one of the 26 around it, and its own cell is looked at first (in a raw map a ground-truth
-point's own copy lies there), so most queries stop after one cell. Open3D's hybrid search, which this replaced,
+point's own copy lies there), so most queries stop after one cell. Cells are found through an open-addressing hash
+table (one or two probes, where the sorted grid this replaced took ~23 binary-search steps in a 10 M-cell map) and
+the points are grouped by cell with a counting sort (no argsort). Open3D's hybrid search, which the grid replaced,
 took 70 % of evaluate-map (see benchmarks/bench_map.py --eval-speed).
 """
 
@@ -16,40 +18,119 @@ from ..native_guards import native_array, positive
 
 _BITS = 21  # cell index bits per axis: 2 million cells of `radius` (100 km at 5 cm)
 _LIMIT = 1 << _BITS
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)  # Fibonacci hashing: the top bits of key * 2^64 / phi
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _key(ix: np.int64, iy: np.int64, iz: np.int64) -> np.int64:  # pragma: no cover - compiled
+    return (ix << (2 * _BITS)) | (iy << _BITS) | iz
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _slot(key: np.int64, shift: np.uint64) -> np.int64:  # pragma: no cover - compiled
+    return np.int64((np.uint64(key) * _GOLDEN) >> shift)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _find(key: np.int64, table: np.ndarray, cell_keys: np.ndarray, shift: np.uint64) -> np.int64:  # pragma: no cover
+    """The cell id of ``key``, or -1 (linear probing; slot value 0 is empty, else cell id + 1)."""
+    mask = table.shape[0] - 1
+    s = _slot(key, shift)
+    while True:
+        c = table[s]
+        if c == 0:
+            return -1
+        if cell_keys[c - 1] == key:
+            return c - 1
+        s = (s + 1) & mask
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _cell(x: float, y: float, z: float, origin: np.ndarray, radius: float) -> tuple:  # pragma: no cover - compiled
+    """(ok, ix, iy, iz): the query's cell, ok False for a non-finite query or one outside the grid's index range
+    (it cannot have a neighbour; tested in floating point, so no integer overflow)."""
+    fx = np.floor((x - origin[0]) / radius)
+    fy = np.floor((y - origin[1]) / radius)
+    fz = np.floor((z - origin[2]) / radius)
+    ok = fx >= 0 and fy >= 0 and fz >= 0 and fx < _LIMIT and fy < _LIMIT and fz < _LIMIT  # NaN compares False
+    if not ok:
+        return False, np.int64(0), np.int64(0), np.int64(0)
+    return True, np.int64(fx), np.int64(fy), np.int64(fz)
 
 
 @numba.njit(cache=True, nogil=True)
-def _key(ix: np.int64, iy: np.int64, iz: np.int64) -> np.int64:  # pragma: no cover - compiled
-    return (ix << (2 * _BITS)) | (iy << _BITS) | iz
+def _build(pts: np.ndarray, origin: np.ndarray, radius: float, table: np.ndarray, shift: np.uint64) -> tuple:
+    """Hash every point's cell: (cell keys, cell starts, points grouped by cell, their input indices)."""
+    n = pts.shape[0]
+    mask = table.shape[0] - 1
+    cell_keys = np.empty(n, dtype=np.int64)
+    cell_of = np.empty(n, dtype=np.int64)
+    n_cells = 0
+    for i in range(n):
+        ix = np.int64(np.floor((pts[i, 0] - origin[0]) / radius))
+        iy = np.int64(np.floor((pts[i, 1] - origin[1]) / radius))
+        iz = np.int64(np.floor((pts[i, 2] - origin[2]) / radius))
+        key = _key(ix, iy, iz)
+        s = _slot(key, shift)
+        while True:
+            c = table[s]
+            if c == 0:
+                cell_keys[n_cells] = key
+                n_cells += 1
+                table[s] = n_cells
+                cell_of[i] = n_cells - 1
+                break
+            if cell_keys[c - 1] == key:
+                cell_of[i] = c - 1
+                break
+            s = (s + 1) & mask
+    starts = np.zeros(n_cells + 1, dtype=np.int64)
+    for i in range(n):
+        starts[cell_of[i] + 1] += 1
+    for c in range(n_cells):
+        starts[c + 1] += starts[c]
+    fill = starts[:-1].copy()
+    ref = np.empty((n, 3), dtype=np.float64)
+    order = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        p = fill[cell_of[i]]
+        fill[cell_of[i]] += 1
+        ref[p, 0], ref[p, 1], ref[p, 2] = pts[i, 0], pts[i, 1], pts[i, 2]
+        order[p] = i
+    return cell_keys[:n_cells].copy(), starts, ref, order
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
 def _within_kernel(
     q: np.ndarray,
     ref: np.ndarray,
-    ukeys: np.ndarray,
+    table: np.ndarray,
+    cell_keys: np.ndarray,
     starts: np.ndarray,
+    shift: np.uint64,
+    dilated: np.ndarray,
+    dilated_keys: np.ndarray,
+    dshift: np.uint64,
     origin: np.ndarray,
     radius: float,
     out: np.ndarray,
 ) -> None:  # pragma: no cover - compiled
     r2 = radius * radius
-    n_cells = ukeys.shape[0]
     for i in numba.prange(q.shape[0]):
         x, y, z = q[i, 0], q[i, 1], q[i, 2]
-        cx = np.int64(np.floor((x - origin[0]) / radius))
-        cy = np.int64(np.floor((y - origin[1]) / radius))
-        cz = np.int64(np.floor((z - origin[2]) / radius))
+        ok, cx, cy, cz = _cell(x, y, z, origin, radius)
         found = False
+        if not ok or (dilated.shape[0] > 0 and _find(_key(cx, cy, cz), dilated, dilated_keys, dshift) < 0):
+            out[i] = False
+            continue
         for k in range(27):
             # k = 0 is the own cell; then the 26 around it
             j = (k + 13) % 27
             ix, iy, iz = cx + j // 9 - 1, cy + (j // 3) % 3 - 1, cz + j % 3 - 1
             if ix < 0 or iy < 0 or iz < 0 or ix >= _LIMIT or iy >= _LIMIT or iz >= _LIMIT:
                 continue
-            key = _key(ix, iy, iz)
-            c = np.searchsorted(ukeys, key)
-            if c >= n_cells or ukeys[c] != key:
+            c = _find(_key(ix, iy, iz), table, cell_keys, shift)
+            if c < 0:
                 continue
             for p in range(starts[c], starts[c + 1]):
                 dx, dy, dz = ref[p, 0] - x, ref[p, 1] - y, ref[p, 2] - z
@@ -61,43 +142,165 @@ def _within_kernel(
         out[i] = found
 
 
-class RadiusIndex:
-    """Answers 'has this query point a reference point within ``radius``?' for many queries at once."""
+@numba.njit(cache=True, nogil=True)
+def _nearest_query_kernel(
+    q: np.ndarray,
+    ref: np.ndarray,
+    order: np.ndarray,
+    table: np.ndarray,
+    cell_keys: np.ndarray,
+    starts: np.ndarray,
+    shift: np.uint64,
+    origin: np.ndarray,
+    radius: float,
+    best: np.ndarray,
+    best_i: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    r2 = radius * radius
+    for i in range(q.shape[0]):  # in query order with a strict "<": equal distances keep the lower query index
+        x, y, z = q[i, 0], q[i, 1], q[i, 2]
+        ok, cx, cy, cz = _cell(x, y, z, origin, radius)
+        if not ok:
+            continue
+        for j in range(27):
+            ix, iy, iz = cx + j // 9 - 1, cy + (j // 3) % 3 - 1, cz + j % 3 - 1
+            if ix < 0 or iy < 0 or iz < 0 or ix >= _LIMIT or iy >= _LIMIT or iz >= _LIMIT:
+                continue
+            c = _find(_key(ix, iy, iz), table, cell_keys, shift)
+            if c < 0:
+                continue
+            for p in range(starts[c], starts[c + 1]):
+                dx, dy, dz = ref[p, 0] - x, ref[p, 1] - y, ref[p, 2] - z
+                d2 = dx * dx + dy * dy + dz * dz
+                r = order[p]
+                if d2 <= r2 and d2 < best[r]:
+                    best[r], best_i[r] = d2, i
 
-    def __init__(self, points: np.ndarray, radius: float) -> None:
+
+@numba.njit(cache=True, nogil=True)
+def _min_d2_kernel(
+    q: np.ndarray,
+    hits: np.ndarray,
+    ref: np.ndarray,
+    order: np.ndarray,
+    table: np.ndarray,
+    cell_keys: np.ndarray,
+    starts: np.ndarray,
+    shift: np.uint64,
+    origin: np.ndarray,
+    radius: float,
+    out: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    r2 = radius * radius
+    for h in range(hits.shape[0]):
+        i = hits[h]
+        x, y, z = q[i, 0], q[i, 1], q[i, 2]
+        ok, cx, cy, cz = _cell(x, y, z, origin, radius)
+        if not ok:
+            continue
+        for j in range(27):
+            ix, iy, iz = cx + j // 9 - 1, cy + (j // 3) % 3 - 1, cz + j % 3 - 1
+            if ix < 0 or iy < 0 or iz < 0 or ix >= _LIMIT or iy >= _LIMIT or iz >= _LIMIT:
+                continue
+            c = _find(_key(ix, iy, iz), table, cell_keys, shift)
+            if c < 0:
+                continue
+            for p in range(starts[c], starts[c + 1]):
+                dx, dy, dz = ref[p, 0] - x, ref[p, 1] - y, ref[p, 2] - z
+                d2 = dx * dx + dy * dy + dz * dz
+                if d2 <= r2 and d2 < out[order[p]]:
+                    out[order[p]] = d2
+
+
+class RadiusIndex:
+    """Answers 'has this query point a reference point within ``radius``?' (and which is nearest) for many queries.
+
+    ``dilated``: also hash every cell next to a reference cell, so that a query far from all reference points is
+    turned away with one probe instead of 27 (for a small reference set searched by many queries).
+    """
+
+    def __init__(self, points: np.ndarray, radius: float, *, dilated: bool = False) -> None:
         self.radius = positive(radius, "search radius")
         # the kernel indexes cells computed from the points: finite (N, 3) float64 only
         pts = native_array(np.reshape(points, (-1, 3)), "search points", dtype=np.float64, shape=(None, 3), finite=True)
         self.size = int(pts.shape[0])
+        self._dilated, self._dilated_keys, self._dshift = np.zeros(0, np.int32), np.zeros(0, np.int64), np.uint64(0)
         if self.size == 0:
             return
         self._origin = pts.min(axis=0) - 2.0 * self.radius  # every reference cell index >= 1
-        cells = np.floor((pts - self._origin) / self.radius).astype(np.int64)
-        if cells.max() >= _LIMIT - 1:
+        if float(((pts.max(axis=0) - self._origin) / self.radius).max()) >= _LIMIT - 1:
             raise InputError(None, f"points span more than {(_LIMIT - 2) * self.radius:.0f} m for radius {self.radius}")
-        keys = (cells[:, 0] << (2 * _BITS)) | (cells[:, 1] << _BITS) | cells[:, 2]
-        order = np.argsort(keys, kind="stable")
-        keys = keys[order]
-        self._ref = np.ascontiguousarray(pts[order])
-        self._ukeys, first = np.unique(keys, return_index=True)
-        self._starts = np.append(first, keys.size).astype(np.int64)
+        self._table, self._shift = _empty_table(self.size)
+        self._keys, self._starts, self._ref, self._order = _build(
+            np.ascontiguousarray(pts), self._origin, self.radius, self._table, self._shift
+        )
+        if dilated:
+            self._dilated, self._dshift = _empty_table(27 * self._keys.size)
+            self._dilated_keys = _dilate(self._keys, self._dilated, self._dshift)
 
     def within(self, queries: np.ndarray) -> np.ndarray:
-        """(M,) bool: query points with at least one reference point at distance <= radius."""
+        """(M,) bool: query points with at least one reference point at distance <= radius (non-finite: False)."""
         q = native_array(np.reshape(queries, (-1, 3)), "query points", dtype=np.float64, shape=(None, 3))
         out = np.zeros(q.shape[0], dtype=bool)
         if self.size == 0 or q.shape[0] == 0:
             return out
-        finite = np.isfinite(q).all(axis=1)
-        qf = q if finite.all() else np.ascontiguousarray(q[finite])
-        res = np.zeros(qf.shape[0], dtype=bool)
-        # a query far outside the grid cannot have a neighbour; clip keeps its cell index in range (no overflow)
-        span = self._origin + (_LIMIT - 1) * self.radius
-        qc = np.clip(qf, self._origin - self.radius, span)
-        _within_kernel(qc, self._ref, self._ukeys, self._starts, self._origin, self.radius, res)
-        res &= (qc == qf).all(axis=1)
-        out[finite] = res
+        _within_kernel(q, self._ref, self._table, self._keys, self._starts, self._shift, self._dilated,
+                       self._dilated_keys, self._dshift, self._origin, self.radius, out)  # fmt: skip
         return out
+
+    def nearest_query(self, queries: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per reference point: (squared distance, index) of its nearest query point within the radius (inf, -1
+        without one; equal distances go to the lower query index). Serial: for few queries against many points."""
+        d2 = np.full(self.size, np.inf)
+        idx = np.full(self.size, -1, dtype=np.int64)
+        q = native_array(np.reshape(queries, (-1, 3)), "query points", dtype=np.float64, shape=(None, 3))
+        if self.size and q.shape[0]:
+            _nearest_query_kernel(q, self._ref, self._order, self._table, self._keys, self._starts, self._shift,
+                                  self._origin, self.radius, d2, idx)  # fmt: skip
+        return d2, idx
+
+    def min_squared_distance(self, queries: np.ndarray, out: np.ndarray) -> None:
+        """Lower ``out[r]`` (one entry per reference point) to the squared distance of every query within the
+        radius of reference point r: a parallel test finds the few queries near any reference, a serial pass
+        updates the minima (no races)."""
+        hits = np.flatnonzero(self.within(queries))
+        if hits.size == 0:
+            return
+        q = native_array(np.reshape(queries, (-1, 3)), "query points", dtype=np.float64, shape=(None, 3))
+        _min_d2_kernel(q, hits, self._ref, self._order, self._table, self._keys, self._starts, self._shift,
+                       self._origin, self.radius, out)  # fmt: skip
+
+
+def _empty_table(n: int) -> tuple[np.ndarray, np.uint64]:
+    """A zeroed hash table with at least twice as many slots as ``n`` keys (short probes), and its shift."""
+    bits = max(4, int(2 * n - 1).bit_length())
+    return np.zeros(1 << bits, dtype=np.int32 if n < (1 << 31) - 1 else np.int64), np.uint64(64 - bits)
+
+
+@numba.njit(cache=True, nogil=True)
+def _dilate(keys: np.ndarray, table: np.ndarray, shift: np.uint64) -> np.ndarray:  # pragma: no cover - compiled
+    """Insert every cell within one step of a key's cell; returns the table's keys."""
+    mask = table.shape[0] - 1
+    out = np.empty(27 * keys.shape[0], dtype=np.int64)
+    n = 0
+    mk = (np.int64(1) << _BITS) - 1
+    for c in range(keys.shape[0]):
+        k = keys[c]
+        cx, cy, cz = k >> (2 * _BITS), (k >> _BITS) & mk, k & mk
+        for j in range(27):
+            key = _key(cx + j // 9 - 1, cy + (j // 3) % 3 - 1, cz + j % 3 - 1)  # reference cells are >= 1
+            s = _slot(key, shift)
+            while True:
+                v = table[s]
+                if v == 0:
+                    out[n] = key
+                    n += 1
+                    table[s] = n
+                    break
+                if out[v - 1] == key:
+                    break
+                s = (s + 1) & mask
+    return out[:n].copy()
 
 
 def within_radius(reference: np.ndarray, queries: np.ndarray, radius: float) -> np.ndarray:
