@@ -1,7 +1,9 @@
 """Network segment per-scan time with and without reusing the previous scan's semantic features, in one run.
 
-Both passes run `training.inference.predict_store` (the code path of `segment --model`) over the same store, one
-after the other and repeated (``--repeats``, alternating), on one torch thread; the figure is the best pass of each.
+Three arms run `training.inference.predict_store` (the code path of `segment --model`) over the same store, one
+after the other and repeated (``--repeats``, alternating), on one torch thread; the figure is the best pass of each:
+recompute with the torch kNN vote (the path before reuse and the compiled vote), reuse with the torch vote, reuse
+with the compiled vote (today's default on a CPU). The labels of all three must be identical.
 
     python benchmarks/bench_segment_reuse.py --store out/bench-reuse --seed 41 --frames 12            # demo model
     python benchmarks/bench_segment_reuse.py --store out/bench-reuse --seed 41 --frames 12 --width 32 --sensor hdl64
@@ -11,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 
 import numpy as np
@@ -40,27 +43,33 @@ def main() -> None:
         model = SGMOS(store.sensor, n_scans=2, width=a.width).eval()
     else:
         model, _ = load_checkpoint(demo_checkpoint())
-    best: dict[bool, float] = {}
-    labels: dict[bool, list[np.ndarray]] = {}
-    list(predict_store(model, store, [0, 1], batch=a.batch))  # warm-up
+    # the arms: (reuse_features, compiled_vote); (False, False) is the code path before either existed
+    arms = {"recompute, torch vote (before)": (False, False), "reuse, torch vote": (True, False),
+            "reuse, compiled vote (now)": (True, True)}  # fmt: skip
+    best: dict[str, float] = {}
+    labels: dict[str, list[np.ndarray]] = {}
+    list(predict_store(model, store, [0, 1], batch=a.batch))  # warm-up (also compiles the vote)
     for _ in range(a.repeats):
-        for reuse in (False, True):
+        for name, (reuse, compiled) in arms.items():
             t0 = time.perf_counter()
-            preds = list(predict_store(model, store, batch=a.batch, reuse_features=reuse))
+            preds = list(predict_store(model, store, batch=a.batch, reuse_features=reuse, compiled_vote=compiled))
             dt = (time.perf_counter() - t0) / len(store)
-            best[reuse] = min(best.get(reuse, np.inf), dt)
-            labels[reuse] = [p.mos for p in preds]
-    same = all(np.array_equal(x, y) for x, y in zip(labels[False], labels[True], strict=True))
+            best[name] = min(best.get(name, np.inf), dt)
+            labels[name] = [p.mos for p in preds]
+    base = labels["recompute, torch vote (before)"]
+    same = all(all(np.array_equal(x, y) for x, y in zip(base, v, strict=True)) for v in labels.values())
+    before, now = best["recompute, torch vote (before)"], best["reuse, compiled vote (now)"]
     out = {
         "store": a.store,
         "scans": len(store),
         "sensor": store.sensor.name,
         "model": f"random width {a.width}" if a.width else "demo checkpoint (width 8)",
         "batch": a.batch,
-        "s_per_scan_recompute": round(best[False], 4),
-        "s_per_scan_reuse": round(best[True], 4),
-        "ratio": round(best[True] / best[False], 3),
+        "s_per_scan": {k: round(v, 4) for k, v in best.items()},
+        "ratio_reuse_only": round(best["reuse, torch vote"] / before, 3),
+        "ratio_now_to_before": round(now / before, 3),
         "labels_identical": same,
+        "loadavg": os.getloadavg(),
     }
     print(json.dumps(out, indent=1))
 

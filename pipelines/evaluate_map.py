@@ -21,6 +21,7 @@ from sgmos_tools.geometry import transform_points
 from sgmos_tools.labels import is_moving_raw
 from sgmos_tools.mapping.cloud_io import read_cloud
 from sgmos_tools.mapping.metrics import BENCHMARK_RADIUS, MapScorer
+from sgmos_tools.mapping.range_window import range_window_mask
 from sgmos_tools.store import SequenceStore, open_store
 
 from .build_map import meta_path
@@ -121,10 +122,8 @@ def _gt_scan(store: SequenceStore, i: int, lo: float, hi: float) -> tuple[np.nda
     pts = store.points(i)
     labels = store.labels(i)
     assert labels is not None
-    xyz = pts[:, :3].astype(np.float64)
-    r = np.linalg.norm(xyz, axis=1)
-    valid = np.isfinite(pts).all(axis=1) & (r > lo) & (r <= hi) & (r > 0)
-    return transform_points(store.pose(i), xyz[valid]), is_moving_raw(labels[valid])
+    valid = range_window_mask(pts, lo, hi)
+    return transform_points(store.pose(i), pts[valid, :3].astype(np.float64)), is_moving_raw(labels[valid])
 
 
 def evaluate_gt_cloud(

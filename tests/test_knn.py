@@ -126,3 +126,30 @@ def test_gaussian_window_and_bad_arguments():
         vote(np.ones((H, W)), np.ones((H, W)), [1.0], [0], [0], size=4)
     with pytest.raises(ValueError):
         vote(np.ones((H, W)), np.ones((H, W)), [1.0], [0], [0], k=30)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_compiled_vote_equals_the_torch_vote_and_the_reference(seed):
+    from sgmos_tools.models.knn_compiled import knn_vote_compiled
+
+    rng = np.random.default_rng(10 + seed)
+    # ranges on a 0.25 m lattice: many equal distances, so the tie rules (lower window index, lower class) decide
+    rimg = (rng.integers(8, 48, (H, W)) * 0.25).astype(np.float32)
+    rimg[rng.random((H, W)) < 0.25] = -1
+    probs = rng.integers(0, 3, (3, H, W)).astype(np.float32) / 2  # equal probabilities: argmax's first maximum
+    pred = probs.argmax(axis=0)
+    n = 600
+    rows, cols = rng.integers(0, H, n), rng.integers(0, W, n)
+    rows[:7] = -1
+    cols[7:20] = [0, 1, W - 1, W - 2, 0, 1, W - 1, W - 2, 0, 1, W - 1, W - 2, 3]  # the wrap
+    rows[7:11] = 0
+    pr = np.where(rimg[np.maximum(rows, 0), cols] > 0, rimg[np.maximum(rows, 0), cols], 5.0).astype(np.float32)
+    pr += (rng.integers(-4, 5, n) * 0.25).astype(np.float32)
+    for kw in ({}, {"k": 7, "size": 3, "sigma": 0.5, "cutoff": 0.3}, {"k": 9, "cutoff": 0.0}):
+        want = vote(rimg, pred, pr, rows, cols, **kw)
+        got = knn_vote_compiled(rimg, probs, pr, rows, cols, **kw)
+        np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(got, reference(rimg, pred, pr, rows, cols, **kw))
+        assert 0.05 < (got == 2).mean() < 0.95
+    with pytest.raises(ValueError, match="outside"):
+        knn_vote_compiled(rimg, probs, pr, np.full(n, H), cols)

@@ -124,3 +124,20 @@ def test_no_add_after_the_second_pass() -> None:
     s.add_static(np.zeros((0, 3)))
     with pytest.raises(RuntimeError, match="second pass"):
         s.add(np.zeros((1, 3)), np.ones(1, bool))
+
+
+def test_range_window_mask_equals_the_numpy_form() -> None:
+    from sgmos_tools.mapping.range_window import range_window_mask
+
+    rng = np.random.default_rng(4)
+    pts = (rng.normal(size=(5000, 4)) * [20, 20, 2, 1]).astype(np.float32)
+    pts[::97, 1] = np.nan
+    pts[::89, 3] = np.inf  # a non-finite intensity drops the point too
+    pts[::83, :3] = 0.0
+    pts[1] = [3.0, 4.0, 0.0, 0.0]  # range exactly 5: inside (lo, hi] only at the top
+    for lo, hi in ((0.0, np.inf), (2.5, 5.0), (5.0, 30.0)):
+        xyz = pts[:, :3].astype(np.float64)
+        r = np.linalg.norm(xyz, axis=1)
+        want = np.isfinite(pts).all(axis=1) & (r > lo) & (r <= hi) & (r > 0)
+        np.testing.assert_array_equal(range_window_mask(pts, lo, hi), want)
+        assert 100 < want.sum() < want.size

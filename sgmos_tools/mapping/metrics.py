@@ -23,7 +23,6 @@ from typing import Any
 
 import numpy as np
 
-from ..native_guards import native_array
 from .neighbours import RadiusIndex
 
 BENCHMARK_RADIUS = 0.05
@@ -85,8 +84,8 @@ class MapScorer:
         """Second pass: one scan's static ground-truth points, to find the static distance of the candidates."""
         if not self.needs_second_pass or world_xyz.shape[0] == 0:
             return
-        q = native_array(world_xyz, "static points", dtype=np.float64, shape=(None, 3), finite=True)
-        self._cand_index.min_squared_distance(q, self._d_static)
+        # non-finite queries are safe: the kernels turn them away before indexing
+        self._cand_index.min_squared_distance(world_xyz, self._d_static)
 
     def result(self) -> dict[str, Any]:
         """Counts and scores in percent (None where a class has no ground-truth point)."""

@@ -78,10 +78,12 @@ def autocast(device: torch.device, enabled: bool) -> contextlib.AbstractContextM
 
 
 def points_from_probs(
-    store: SequenceStore, t: int, probs: torch.Tensor, range_image: torch.Tensor
+    store: SequenceStore, t: int, probs: torch.Tensor, range_image: torch.Tensor, *, compiled_vote: bool = True
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Back-project (3, H, W) pixel probabilities to every point of scan t with the kNN vote of method.md 7."""
+    """Back-project (3, H, W) pixel probabilities to every point of scan t with the kNN vote of method.md 7
+    (on the CPU by its compiled form unless ``compiled_vote`` is False; both give the same classes)."""
     from ..models.knn import knn_vote
+    from ..models.knn_compiled import knn_vote_compiled
 
     dev = probs.device
     row, col = store.pixels(t)
@@ -95,9 +97,13 @@ def points_from_probs(
     point_range = torch.from_numpy(np.sqrt((xyz * xyz).sum(axis=1)).astype(np.float32)).to(dev)
     r = torch.from_numpy(row[ok].astype(np.int64)).to(dev)
     c = torch.from_numpy(col[ok].astype(np.int64)).to(dev)
-    pred = probs.argmax(dim=0)
-    voted = knn_vote(range_image.float(), pred, point_range, r, c, n_classes=probs.shape[0])
-    mos[ok] = voted.cpu().numpy()
+    if compiled_vote and dev.type == "cpu":
+        voted_np = knn_vote_compiled(range_image.float().numpy(), probs.numpy(), point_range.numpy(), r.numpy(),
+                                     c.numpy(), n_classes=probs.shape[0])  # fmt: skip
+    else:
+        pred = probs.argmax(dim=0)
+        voted_np = knn_vote(range_image.float(), pred, point_range, r, c, n_classes=probs.shape[0]).cpu().numpy()
+    mos[ok] = voted_np
     mos[ok & (mos == 0)] = MOS_STATIC  # class 0 never comes out
     prob[ok] = probs[MOS_MOVING][r, c].float().cpu().numpy()
     return mos, prob
@@ -114,11 +120,13 @@ def predict_store(
     workers: int = 0,
     amp: bool = True,
     reuse_features: bool = True,
+    compiled_vote: bool = True,
 ) -> Iterator[PointPrediction]:
     """Yield the per-point prediction of each chosen scan (all by default), in order, in batches of ``batch``.
 
     With ``reuse_features`` each scan's semantic features are computed once and reused by the later scans that
-    take it as a previous scan (for consecutive scans about 1 / n_scans of the semantic work).
+    take it as a previous scan (for consecutive scans about 1 / n_scans of the semantic work). ``compiled_vote``:
+    the kNN vote's compiled CPU form (same classes; False: the torch form, the path before it existed).
     """
     device = torch.device(device)
     n_scans = int(getattr(model, "n_scans", 2))
@@ -142,7 +150,7 @@ def predict_store(
                 probs = model(ranges, poses) if cache is None else model(ranges, poses, cache.batch(ranges, scans))
             probs = probs.float()
             for b, t in enumerate(ts.tolist()):
-                mos, prob = points_from_probs(store, t, probs[b], ranges[b, 0, 0])
+                mos, prob = points_from_probs(store, t, probs[b], ranges[b, 0, 0], compiled_vote=compiled_vote)
                 yield PointPrediction(t, mos, prob)
     finally:
         model.train(was_training)

@@ -1,0 +1,130 @@
+"""The kNN vote of `knn.knn_vote` compiled for the CPU (numba): the same per-point rule without the (N, S * S)
+torch tensors and k argmin passes, for `segment --model` on a CPU where the vote weighs as much as the model.
+
+Tested equal to the torch form (tests/test_knn.py); the float32 steps are those of the torch form (range minus
+point range, absolute value, times the float32 window weight), so the distances and hence the votes are the same.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+import torch
+
+from .knn import gaussian_window
+
+
+@numba.njit(cache=True, nogil=True)
+def _vote_kernel(
+    rng: np.ndarray,
+    probs: np.ndarray,
+    point_range: np.ndarray,
+    row: np.ndarray,
+    col: np.ndarray,
+    weight: np.ndarray,
+    k: int,
+    half: int,
+    cutoff: float,
+    n_classes: int,
+    out: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    H, W = rng.shape
+    C = probs.shape[0]
+    size = 2 * half + 1
+    ss = size * size
+    centre = ss // 2
+    cut = np.float32(cutoff)
+    dist = np.empty(ss, dtype=np.float32)
+    cls = np.empty(ss, dtype=np.int64)
+    taken = np.empty(ss, dtype=np.bool_)
+    counts = np.empty(n_classes, dtype=np.float32)
+    for i in range(row.shape[0]):
+        r0, c0 = row[i], col[i]
+        if r0 < 0:
+            out[i] = 1
+            continue
+        pr = point_range[i]
+        for a in range(size):
+            rr = r0 + a - half
+            for b in range(size):
+                j = a * size + b
+                if rr < 0 or rr >= H:
+                    v = np.float32(np.inf)
+                    cl = 0
+                else:
+                    cc = (c0 + b - half) % W
+                    v = rng[rr, cc]
+                    # the pixel's class: argmax over the probabilities (first maximum; a NaN wins, as in torch)
+                    best = probs[0, rr, cc]
+                    cl = 0
+                    if not np.isnan(best):
+                        for q in range(1, C):
+                            p = probs[q, rr, cc]
+                            if np.isnan(p):
+                                cl = q
+                                break
+                            if p > best:
+                                best, cl = p, q
+                    cl = min(max(cl, 0), n_classes - 1)
+                if j == centre:
+                    v = pr
+                dist[j] = np.float32(abs(np.float32(v - pr))) * weight[j]
+                cls[j] = cl
+                taken[j] = False
+        for q in range(n_classes):
+            counts[q] = 0.0
+        for _ in range(k):  # k smallest, ties to the lower window index (as k argmin passes)
+            m = -1
+            mv = np.float32(np.inf)
+            for j in range(ss):
+                if not taken[j] and (m < 0 or dist[j] < mv):
+                    m, mv = j, dist[j]
+            taken[m] = True
+            if np.isfinite(mv) and (cutoff <= 0 or mv <= cut):
+                counts[cls[m]] += 1.0
+        best_c, best_n = 1, counts[1]
+        for q in range(2, n_classes):
+            if counts[q] > best_n:
+                best_c, best_n = q, counts[q]
+        out[i] = best_c
+
+
+def knn_vote_compiled(
+    range_image: np.ndarray,
+    probs: np.ndarray,
+    point_range: np.ndarray,
+    row: np.ndarray,
+    col: np.ndarray,
+    *,
+    k: int = 5,
+    size: int = 5,
+    sigma: float = 1.0,
+    cutoff: float = 1.0,
+    n_classes: int = 3,
+) -> np.ndarray:
+    """Per-point classes (N,) int64 as ``knn_vote(range_image, probs.argmax(0), ...)`` gives, from the (C, H, W)
+    pixel probabilities; range_image (H, W) <= 0 where empty; row -1: an invalid point (class 1)."""
+    if size % 2 != 1 or size < 1:
+        raise ValueError(f"window size must be odd, got {size}")
+    if not 1 <= k <= size * size:
+        raise ValueError(f"k must be in 1..{size * size}, got {k}")
+    if n_classes < 2:
+        raise ValueError("need at least 2 classes (0 is never predicted)")
+    rng = np.asarray(range_image, dtype=np.float32)
+    probs = np.ascontiguousarray(probs, dtype=np.float32)
+    if rng.ndim != 2 or probs.ndim != 3 or probs.shape[1:] != rng.shape:
+        raise ValueError(f"range_image (H, W) and probs (C, H, W) must agree, got {rng.shape}, {probs.shape}")
+    H, W = rng.shape
+    row = np.ascontiguousarray(row, dtype=np.int64)
+    col = np.ascontiguousarray(col, dtype=np.int64)
+    point_range = np.ascontiguousarray(point_range, dtype=np.float32)
+    if not (row.shape == col.shape == point_range.shape) or row.ndim != 1:
+        raise ValueError("point_range, row and col must be (N,) alike")
+    ok = row >= 0
+    if ((row >= H) | (ok & ((col < 0) | (col >= W)))).any():  # the kernel indexes the image without bounds checks
+        raise ValueError(f"pixels outside the {H} x {W} image")
+    rng = np.ascontiguousarray(np.where(rng > 0, rng, np.float32(np.inf)), dtype=np.float32)
+    weight = (1.0 - gaussian_window(size, sigma)).to(torch.float32).numpy()
+    out = np.empty(row.shape[0], dtype=np.int64)
+    _vote_kernel(rng, probs, point_range, row, col, weight, int(k), size // 2, float(cutoff), int(n_classes), out)
+    return out
