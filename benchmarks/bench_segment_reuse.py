@@ -25,6 +25,40 @@ from sgmos_tools.training.demo import demo_checkpoint
 from sgmos_tools.training.inference import predict_store
 from sgmos_tools.training.simdata import simulated_store
 
+ARMS = {  # (reuse_features, compiled_vote); (False, False) is the code path before either existed
+    "recompute, torch vote (before)": (False, False),
+    "reuse, torch vote": (True, False),
+    "reuse, compiled vote (now)": (True, True),
+}
+
+
+def measure_arms(model: torch.nn.Module, store, *, repeats: int = 2, batch: int = 1) -> dict:
+    """Best wall and process-CPU seconds per scan of each arm (alternating, ``repeats`` rounds), the ratios to the
+    old path, and whether all arms gave the same labels."""
+    wall: dict[str, float] = {}
+    cpu: dict[str, float] = {}
+    labels: dict[str, list[np.ndarray]] = {}
+    list(predict_store(model, store, [0, 1], batch=batch))  # warm-up (also compiles the vote)
+    for _ in range(repeats):
+        for name, (reuse, compiled) in ARMS.items():
+            t0, c0 = time.perf_counter(), time.process_time()
+            preds = list(predict_store(model, store, batch=batch, reuse_features=reuse, compiled_vote=compiled))
+            wall[name] = min(wall.get(name, np.inf), (time.perf_counter() - t0) / len(store))
+            cpu[name] = min(cpu.get(name, np.inf), (time.process_time() - c0) / len(store))
+            labels[name] = [p.mos for p in preds]
+    base = labels["recompute, torch vote (before)"]
+    same = all(all(np.array_equal(x, y) for x, y in zip(base, v, strict=True)) for v in labels.values())
+    before, reuse_only, now = ARMS
+    return {
+        "s_per_scan_wall": {k: round(v, 4) for k, v in wall.items()},
+        "s_per_scan_cpu": {k: round(v, 4) for k, v in cpu.items()},
+        "ratio_reuse_only_wall": round(wall[reuse_only] / wall[before], 3),
+        "ratio_reuse_only_cpu": round(cpu[reuse_only] / cpu[before], 3),
+        "ratio_now_to_before_wall": round(wall[now] / wall[before], 3),
+        "ratio_now_to_before_cpu": round(cpu[now] / cpu[before], 3),
+        "labels_identical": same,
+    }
+
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -43,32 +77,14 @@ def main() -> None:
         model = SGMOS(store.sensor, n_scans=2, width=a.width).eval()
     else:
         model, _ = load_checkpoint(demo_checkpoint())
-    # the arms: (reuse_features, compiled_vote); (False, False) is the code path before either existed
-    arms = {"recompute, torch vote (before)": (False, False), "reuse, torch vote": (True, False),
-            "reuse, compiled vote (now)": (True, True)}  # fmt: skip
-    best: dict[str, float] = {}
-    labels: dict[str, list[np.ndarray]] = {}
-    list(predict_store(model, store, [0, 1], batch=a.batch))  # warm-up (also compiles the vote)
-    for _ in range(a.repeats):
-        for name, (reuse, compiled) in arms.items():
-            t0 = time.perf_counter()
-            preds = list(predict_store(model, store, batch=a.batch, reuse_features=reuse, compiled_vote=compiled))
-            dt = (time.perf_counter() - t0) / len(store)
-            best[name] = min(best.get(name, np.inf), dt)
-            labels[name] = [p.mos for p in preds]
-    base = labels["recompute, torch vote (before)"]
-    same = all(all(np.array_equal(x, y) for x, y in zip(base, v, strict=True)) for v in labels.values())
-    before, now = best["recompute, torch vote (before)"], best["reuse, compiled vote (now)"]
+    res = measure_arms(model, store, repeats=a.repeats, batch=a.batch)
     out = {
         "store": a.store,
         "scans": len(store),
         "sensor": store.sensor.name,
         "model": f"random width {a.width}" if a.width else "demo checkpoint (width 8)",
         "batch": a.batch,
-        "s_per_scan": {k: round(v, 4) for k, v in best.items()},
-        "ratio_reuse_only": round(best["reuse, torch vote"] / before, 3),
-        "ratio_now_to_before": round(now / before, 3),
-        "labels_identical": same,
+        **res,
         "loadavg": os.getloadavg(),
     }
     print(json.dumps(out, indent=1))

@@ -3,8 +3,11 @@
 On a simulated 64 x 2048 (hdl64) SemanticKITTI-layout sequence of a seed no setting was tuned on (default 31, 80
 scans), in this process, one after the other: preprocess with dataset poses (no odometry), with dataset poses and
 ``--drift --drift-uncorrected`` (the former default: two KISS-ICP runs), with ``--poses kiss-icp`` (one run);
-geometric segment on the KISS-ICP store; build-map ``--voxel 0`` from the ground truth and evaluate-map on it.
-Wall and process CPU seconds (all threads) per stage; every output is written afresh in ``--work``.
+geometric segment on the KISS-ICP store; build-map ``--voxel 0`` from the ground truth and evaluate-map on it;
+then network segment with the demo checkpoint on ``--net-frames`` scans of the same seed at its sensor (64 x 512,
+one torch thread): the old path (recompute, torch kNN vote) against feature reuse and the compiled vote
+(bench_segment_reuse.measure_arms). Wall and process CPU seconds (all threads) per stage; every output is written
+afresh in ``--work``.
 
     python benchmarks/bench_stages.py --work out/bench-stages --seed 31 --frames 80
 """
@@ -41,6 +44,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=31)
     ap.add_argument("--frames", type=int, default=80)
     ap.add_argument("--sensor", default="hdl64")
+    ap.add_argument("--net-frames", type=int, default=12, help="scans of the network arms (0: skip them)")
     a = ap.parse_args()
     raw = make_sequence(a.work / "raw", frames=a.frames, sensor=a.sensor, seed=a.seed)
     rows: dict[str, dict[str, float]] = {}
@@ -79,9 +83,24 @@ def main() -> None:
         "preprocess dataset scans/s (wall)": round(a.frames / d["wall_s"], 1),
         "preprocess dataset with both drift runs scans/s (wall)": round(a.frames / dd["wall_s"], 1),
     }
+    net: dict[str, Any] = {}
+    if a.net_frames:  # network segment with the demo checkpoint (its sensor, 64 x 512) on the same seed
+        import torch
+        from bench_segment_reuse import measure_arms
+
+        from sgmos_tools.models.checkpoint import load_checkpoint
+        from sgmos_tools.training.demo import demo_checkpoint
+        from sgmos_tools.training.simdata import simulated_store
+
+        torch.set_num_threads(1)
+        model, _ = load_checkpoint(demo_checkpoint())
+        net_store = simulated_store(fresh(a.work / "net"), seed=a.seed, frames=a.net_frames, sensor="hdl64-512")
+        net = measure_arms(model, net_store, repeats=2)
+        print("network segment", net, flush=True)
     load = os.getloadavg()
     print(json.dumps({"seed": a.seed, "frames": a.frames, "sensor": a.sensor, "stages": rows, "ratios": ratios,
-                      "map_SA_DA": [scores["SA"], scores["DA"]], "loadavg_end": load}, indent=1))  # fmt: skip
+                      "map_SA_DA": [scores["SA"], scores["DA"]], "network_segment": net, "loadavg_end": load},
+                     indent=1))  # fmt: skip
 
 
 if __name__ == "__main__":
