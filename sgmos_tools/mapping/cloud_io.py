@@ -101,9 +101,17 @@ def read_cloud(path: str | Path) -> tuple[np.ndarray, np.ndarray | None]:
     if not path.is_file():
         raise InputError(path, "map file not found")
     check_cloud_path(path)
-    head = path.read_bytes()[:400]
+    with path.open("rb") as f:
+        head = f.read(400)
     if b"\nPOINTS 0\n" in head or b"\nelement vertex 0\n" in head:
         return np.zeros((0, 3)), np.zeros(0)
+    plain = _plain_ply(path, head)
+    if plain is not None:  # the float32 binary PLY that build-map writes: read straight, as Open3D would
+        xyz = np.stack([plain["x"], plain["y"], plain["z"]], axis=1).astype(np.float64)
+        inten = plain["intensity"].astype(np.float64) if "intensity" in (plain.dtype.names or ()) else None
+        if not np.isfinite(xyz).all():
+            raise InputError(path, f"map positions must be finite (N, 3); got {xyz.shape}, some not finite")
+        return xyz, inten
     with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
         pc = o3d.t.io.read_point_cloud(str(path))
     if "positions" not in pc.point:
@@ -114,3 +122,32 @@ def read_cloud(path: str | Path) -> tuple[np.ndarray, np.ndarray | None]:
         raise InputError(path, f"map positions must be finite (N, 3); got {xyz.shape}, some not finite")
     inten = pc.point.intensity.numpy().reshape(-1).astype(np.float64) if "intensity" in pc.point else None
     return xyz, inten
+
+
+def _plain_ply(path: Path, head: bytes) -> np.ndarray | None:
+    """The vertices of a binary little-endian PLY whose only element is 'vertex' with float32 properties x, y, z
+    (and others), as a structured array; None for any other layout (then Open3D reads it)."""
+    end = head.find(b"end_header\n")
+    if not head.startswith(b"ply\n") or end < 0:
+        return None
+    lines = head[:end].decode("ascii", "replace").splitlines()[1:]
+    if not lines or lines[0].strip() != "format binary_little_endian 1.0":
+        return None
+    count, names = -1, []
+    for line in lines[1:]:
+        w = line.split()
+        if not w or w[0] in ("comment", "obj_info"):
+            continue
+        if w[0] == "element" and len(w) == 3 and w[1] == "vertex" and count < 0 and w[2].isdigit():
+            count = int(w[2])
+        elif w[0] == "property" and len(w) == 3 and w[1] in ("float", "float32") and count >= 0:
+            names.append(w[2])
+        else:
+            return None
+    if count < 0 or not {"x", "y", "z"} <= set(names) or len(set(names)) != len(names):
+        return None
+    dtype = np.dtype([(n, "<f4") for n in names])
+    offset = end + len(b"end_header\n")
+    if path.stat().st_size != offset + count * dtype.itemsize:
+        return None
+    return np.fromfile(path, dtype=dtype, count=count, offset=offset)

@@ -84,6 +84,7 @@ class MapScorer:
         """Second pass: one scan's static ground-truth points, to find the static distance of the candidates."""
         if not self.needs_second_pass or world_xyz.shape[0] == 0:
             return
+        assert self._cand_index is not None
         # non-finite queries are safe: the kernels turn them away before indexing
         self._cand_index.min_squared_distance(world_xyz, self._d_static)
 
