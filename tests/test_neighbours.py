@@ -45,7 +45,8 @@ def test_exact_distance_is_within_and_empty_inputs() -> None:
 def _case(seed: int) -> tuple[np.ndarray, np.ndarray]:
     rng = np.random.default_rng(seed)
     ref = rng.uniform(-1.0, 1.0, (2000, 3)) * [3.0, 3.0, 0.4] + [-50.0, 20.0, 1.0]
-    q = np.concatenate([ref[::4] + rng.normal(0.0, 0.03, (500, 3)), rng.uniform(-3.0, 3.0, (1500, 3)) + [-50, 20, 1]])
+    centre = np.array([-50.0, 20.0, 1.0])
+    q = np.concatenate([ref[::4] + rng.normal(0.0, 0.03, (500, 3)), rng.uniform(-3.0, 3.0, (1500, 3)) + centre])
     return ref, q
 
 
