@@ -10,6 +10,7 @@ more with fresh ports.
 
 from __future__ import annotations
 
+import inspect
 import os
 import socket
 from typing import Any
@@ -43,8 +44,10 @@ def start_local_ray(ray: Any, *, num_gpus: int = 0, init_kwargs: dict[str, Any] 
     from ray.cluster_utils import Cluster
 
     cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    # newer Rays default a Cluster to token auth (writing ~/.ray/auth_token); a plain ray.init() uses none
+    opts = {"enable_token_auth": False} if "enable_token_auth" in inspect.signature(Cluster).parameters else {}
     for attempt in range(START_ATTEMPTS):
-        cluster = Cluster(shutdown_at_exit=True, enable_token_auth=False)
+        cluster = Cluster(shutdown_at_exit=True, **opts)
         try:
             cluster.add_node(num_cpus=cpus, num_gpus=num_gpus, object_store_memory=OBJECT_STORE_BYTES,
                              include_dashboard=False, **free_ports())  # fmt: skip
