@@ -38,7 +38,7 @@ except ImportError:  # pragma: no cover - only before pipelines/segment.py exist
 
 METHOD = "geometric"
 # bumped whenever the detector's rules change, so that a resumed run never mixes old and new labels
-DETECTOR_VERSION = 6
+DETECTOR_VERSION = 7
 
 
 def geometric_meta(store: SequenceStore, params: GeometricParams) -> dict[str, Any]:

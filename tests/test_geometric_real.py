@@ -39,5 +39,6 @@ def test_real_motorcyclist_found_and_few_false_positives(real):
 def test_refinement_is_what_copes_with_kitti_poses(real):
     store, gt = real
     det = GeometricDetector(store, GeometricParams(refine_poses=False)).detect(0)
-    # measured 8,386 false positives without refinement (9 with it; 10,349 before issue 10's lateral-margin rule)
-    assert np.count_nonzero((det.mos == MOS_MOVING) & (gt != MOS_MOVING)) == pytest.approx(8386, rel=0.05)
+    # measured 10,272 false positives without refinement (9 with it; 8,386 before the 3-D region growing, which
+    # grows from the mis-posed seeds too; 10,349 before issue 10's lateral-margin rule)
+    assert np.count_nonzero((det.mos == MOS_MOVING) & (gt != MOS_MOVING)) == pytest.approx(10272, rel=0.05)

@@ -16,7 +16,7 @@ from ..geometry import invert, relative_pose
 from ..labels import MOS_MOVING, MOS_STATIC
 from ..sensors import Sensor
 from ..store import SequenceStore
-from .grow import grow_region
+from .grow import grow_3d, grow_region
 from .normals import range_image_normals
 from .params import GeometricParams, neighbours
 from .refine import coarse_image, refine_pose
@@ -217,8 +217,42 @@ class GeometricDetector:
             grown_count = int(joined.sum())
             moving |= joined
             prob[joined] = np.maximum(prob[joined], 0.5)
+        if p.grow and p.grow_radius > 0.0 and moving.any():
+            # the far band confirms static when it holds 4 scans or more (so that half of them is 2 at least);
+            # a short sequence (six KITTI scans) uses all of them
+            bands = sorted(set(p.vote_from))
+            band = max(b for b, m in enumerate(bands) if m <= p.static_from) if bands[0] <= p.static_from else 0
+            n_far = sum(abs(j - t) >= bands[band] for j in neighbours(t, len(store), p))
+            band = band if n_far >= 4 else 0
+            n_far = n_far if band else n_neighbours
+            joined = self._grow_3d(xyz, moving, active, normals, n_free, n_hit_b[band], n_far)
+            grown_count += int(joined.sum())
+            moving |= joined
+            prob[joined] = np.maximum(prob[joined], 0.5)
         mos = np.where(moving, MOS_MOVING, MOS_STATIC).astype(np.int64)
         return Detection(mos, prob, n_free, n_hit, grown_count)
+
+    def _max_hits(self, n_neighbours: int) -> int:
+        # "seen occupied, never seen through" needs grow_max_hits scans, or half of them in a short sequence
+        return min(self.params.grow_max_hits, max(2, -(-n_neighbours // 2)))
+
+    def _grow_3d(
+        self,
+        xyz: np.ndarray,
+        moving: np.ndarray,
+        active: np.ndarray,
+        normals: np.ndarray,
+        n_free: np.ndarray,
+        n_hit_far: np.ndarray,
+        n_far: int,
+    ) -> np.ndarray:
+        """(N,) bool points joined by `grow_3d` from the moving points; level surfaces and points confirmed static
+        (by the far band's hits) are closed to it."""
+        p = self.params
+        level = np.abs(np.nan_to_num(normals[:, 2])) > p.ground_normal_z
+        static = (n_free == 0) & (n_hit_far >= self._max_hits(n_far)) & (p.grow_max_hits > 0)
+        open_ = active & ~moving & ~level & ~static
+        return grow_3d(xyz, moving, open_, radius=p.grow_radius, steps=p.grow_radius_steps)
 
     def _grow(
         self,
@@ -231,8 +265,7 @@ class GeometricDetector:
         n_neighbours: int,
     ) -> np.ndarray:
         p = self.params
-        # "seen occupied, never seen through" needs grow_max_hits scans, or half of them in a short sequence
-        max_hits = min(p.grow_max_hits, max(2, -(-n_neighbours // 2)))
+        max_hits = self._max_hits(n_neighbours)
         win = index >= 0
         idx = np.where(win, index, 0)
         seeds = win & moving[idx]

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from ..mapping.neighbours import within_radius
 from ..native_guards import native_array
 
 
@@ -73,3 +74,23 @@ def grow_region(
         float(rel),
         int(steps),
     )
+
+
+def grow_3d(xyz: np.ndarray, seeds: np.ndarray, open_: np.ndarray, *, radius: float, steps: int) -> np.ndarray:
+    """(N,) bool: the ``open_`` points joined to ``seeds`` by chains of at most ``steps`` hops of <= ``radius``
+    metres (seeds themselves not included).
+
+    Pixel adjacency cannot cross the rows a sparse beam table leaves between an object's beams, nor reach points
+    that lost their pixel to another; a radius in metres does both.
+    """
+    joined = np.zeros(seeds.shape, dtype=bool)
+    frontier = np.asarray(seeds, dtype=bool)
+    for _ in range(max(steps, 1)):
+        cand = np.flatnonzero(open_ & ~joined & ~seeds)
+        if cand.size == 0 or not frontier.any():
+            break
+        new = cand[within_radius(xyz[frontier], xyz[cand], radius)]
+        joined[new] = True
+        frontier = np.zeros_like(joined)
+        frontier[new] = True
+    return joined

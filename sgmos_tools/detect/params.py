@@ -43,10 +43,14 @@ class GeometricParams:
     grow_max_hits: int = 10  # never grow into pixels this many scans (at most half of them) saw occupied and none
     # saw through (0: no limit)
     ground_normal_z: float = 0.9  # pixels with |normal z| above this (level surfaces) are not grown into
+    grow_radius: float = 0.5  # then grow in 3-D: points this near a moving point join (metres; 0: off) ...
+    grow_radius_steps: int = 3  # ... repeated from the newly joined points this many times, blocked by level
+    static_from: int = 5  # points and by those grow_max_hits scans at least this far apart (the widest vote_from
+    # band not beyond it) saw occupied and none saw through (a moving object's side answers HIT from near scans)
 
     def __post_init__(self) -> None:
         ints = ("near", "far", "far_step", "window_rows", "window_cols", "min_free", "grow_steps", "grow_max_hits",
-                "refine_points")  # fmt: skip
+                "refine_points", "grow_radius_steps")  # fmt: skip
         for name in ints:
             if getattr(self, name) < 0:
                 raise ConfigError(f"geometric parameter {name} must be >= 0, got {getattr(self, name)}")
@@ -61,9 +65,12 @@ class GeometricParams:
         object.__setattr__(self, "vote_from", tuple(int(m) for m in self.vote_from))
         if not self.vote_from or min(self.vote_from) < 1:
             raise ConfigError("geometric parameter vote_from needs offsets >= 1")
+        if self.static_from < 1:
+            raise ConfigError("geometric parameter static_from must be >= 1")
         if not 0.0 <= self.free_ratio <= 1.0:
             raise ConfigError("geometric parameter free_ratio must lie in [0, 1]")
-        for name in ("tau0", "tau_rel", "beam_scale", "ego_range", "grow_tau0", "grow_rel", "lateral_margin"):
+        for name in ("tau0", "tau_rel", "beam_scale", "ego_range", "grow_tau0", "grow_rel", "lateral_margin",
+                     "grow_radius"):  # fmt: skip
             if getattr(self, name) < 0:
                 raise ConfigError(f"geometric parameter {name} must be >= 0")
 
