@@ -137,14 +137,22 @@ class GeometricDetector:
         for k, j in enumerate(js):
             # takes scan t's points into scan j's frame
             out[k] = classify(xyz, normals, active, self.relative(t, j), self.ranges(j), store.sensor,
-                              **self._test_kwargs())  # fmt: skip
+                              **self._test_kwargs(t))  # fmt: skip
         return np.asarray(js, dtype=np.int64) - t, out
 
-    def _test_kwargs(self) -> dict[str, float | int]:
+    def half_cols(self, t: int) -> int:
+        """The column half window for scan t: none when the scan has ``dense_columns`` points or more per pixel
+        of its image (a real sensor's firings binned into fewer columns), as each pixel's nearest return then
+        already spans the azimuths between its firings; else ``window_cols`` (one ray per column)."""
+        p, sensor = self.params, self.store.sensor
+        dense = p.dense_columns > 0 and self.store.num_points(t) >= p.dense_columns * sensor.H * sensor.W
+        return 0 if dense else p.window_cols
+
+    def _test_kwargs(self, t: int) -> dict[str, float | int]:
         p = self.params
         return {
             "half_rows": p.window_rows,
-            "half_cols": p.window_cols,
+            "half_cols": self.half_cols(t),
             "tau0": p.tau0,
             "tau_rel": p.tau_rel,
             "beam_scale": p.beam_scale,
@@ -166,7 +174,7 @@ class GeometricDetector:
         sensor = self.store.sensor
         ranges = np.stack([self.ranges(j) for j in js]) if js else np.zeros((0, sensor.H, sensor.W), np.float32)
         return count_states(xyz, normals, active, Ts, ranges, band_of, len(bands), self.store.sensor,
-                            **self._test_kwargs())  # fmt: skip
+                            **self._test_kwargs(t))  # fmt: skip
 
     def states_counts(self, offsets: np.ndarray, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(n_free, n_hit) per vote band from per-scan `states`: the reference the fused `counts` must equal."""
