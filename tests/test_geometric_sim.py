@@ -24,8 +24,8 @@ from sgmos_tools.metrics import ConfusionMOS
 from sgmos_tools.sensors import get_sensor
 
 SEED, FRAMES = 2, 24  # seed 7 is held apart for the README's report; 0-1 were used for tuning
-IOU = 0.903  # measured 0.9029
-FOUND = (126, 134)  # actor views found, of those with >= 30 points
+IOU = 0.913  # measured 0.9132 (0.9029 before the 3-D region growing, detector version 7)
+FOUND = (132, 134)  # actor views found, of those with >= 30 points (126 before the 3-D growing)
 FP_STRUCTURE = 493 / 629_135  # measured 0.078 %; parked cars: 0 of 84,726 points
 
 
