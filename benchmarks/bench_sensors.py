@@ -10,8 +10,9 @@ moving points (SA / DA / AA, 0.05 m rule, ``--dilate`` as ``run`` uses), the dem
 sensors only, on the scans projected as it was trained: hdl64-512) and the fill / winning share of a fired scan
 at the table's own columns in both modes.
 
-Tuning and reporting are kept apart: the only tuned parameter of this issue (max_view_change) was chosen on real
-KITTI frame 0; report with seeds and sensors not used for anything else (say which in the README).
+Tuning and reporting are kept apart: max_view_change was chosen on real KITTI frame 0, the 3-D growing
+(grow_radius, grow_radius_steps, static_from) and dense_columns on seed 0 of the HDL-64E and VLP-32C tables;
+report with seeds and sensors not used for anything else (seed 7; say which in the README).
 
     python benchmarks/bench_sensors.py --sensors vlp16-beams vlp32c-beams --seeds 7 --frames 20 --poses dataset
 """
