@@ -16,7 +16,7 @@ from ..geometry import invert, relative_pose
 from ..labels import MOS_MOVING, MOS_STATIC
 from ..sensors import Sensor
 from ..store import SequenceStore
-from .grow import grow_region
+from .grow import grow_3d, grow_region
 from .normals import range_image_normals
 from .params import GeometricParams, neighbours
 from .refine import coarse_image, refine_pose
@@ -137,14 +137,22 @@ class GeometricDetector:
         for k, j in enumerate(js):
             # takes scan t's points into scan j's frame
             out[k] = classify(xyz, normals, active, self.relative(t, j), self.ranges(j), store.sensor,
-                              **self._test_kwargs())  # fmt: skip
+                              **self._test_kwargs(t))  # fmt: skip
         return np.asarray(js, dtype=np.int64) - t, out
 
-    def _test_kwargs(self) -> dict[str, float | int]:
+    def half_cols(self, t: int) -> int:
+        """The column half window for scan t: none when the scan has ``dense_columns`` points or more per pixel
+        of its image (a real sensor's firings binned into fewer columns), as each pixel's nearest return then
+        already spans the azimuths between its firings; else ``window_cols`` (one ray per column)."""
+        p, sensor = self.params, self.store.sensor
+        dense = p.dense_columns > 0 and self.store.num_points(t) >= p.dense_columns * sensor.H * sensor.W
+        return 0 if dense else p.window_cols
+
+    def _test_kwargs(self, t: int) -> dict[str, float | int]:
         p = self.params
         return {
             "half_rows": p.window_rows,
-            "half_cols": p.window_cols,
+            "half_cols": self.half_cols(t),
             "tau0": p.tau0,
             "tau_rel": p.tau_rel,
             "beam_scale": p.beam_scale,
@@ -166,7 +174,7 @@ class GeometricDetector:
         sensor = self.store.sensor
         ranges = np.stack([self.ranges(j) for j in js]) if js else np.zeros((0, sensor.H, sensor.W), np.float32)
         return count_states(xyz, normals, active, Ts, ranges, band_of, len(bands), self.store.sensor,
-                            **self._test_kwargs())  # fmt: skip
+                            **self._test_kwargs(t))  # fmt: skip
 
     def states_counts(self, offsets: np.ndarray, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(n_free, n_hit) per vote band from per-scan `states`: the reference the fused `counts` must equal."""
@@ -217,8 +225,42 @@ class GeometricDetector:
             grown_count = int(joined.sum())
             moving |= joined
             prob[joined] = np.maximum(prob[joined], 0.5)
+        if p.grow and p.grow_radius > 0.0 and moving.any():
+            # the far band confirms static when it holds 4 scans or more (so that half of them is 2 at least);
+            # a short sequence (six KITTI scans) uses all of them
+            bands = sorted(set(p.vote_from))
+            band = max(b for b, m in enumerate(bands) if m <= p.static_from) if bands[0] <= p.static_from else 0
+            n_far = sum(abs(j - t) >= bands[band] for j in neighbours(t, len(store), p))
+            band = band if n_far >= 4 else 0
+            n_far = n_far if band else n_neighbours
+            joined = self._grow_3d(xyz, moving, active, normals, n_free, n_hit_b[band], n_far)
+            grown_count += int(joined.sum())
+            moving |= joined
+            prob[joined] = np.maximum(prob[joined], 0.5)
         mos = np.where(moving, MOS_MOVING, MOS_STATIC).astype(np.int64)
         return Detection(mos, prob, n_free, n_hit, grown_count)
+
+    def _max_hits(self, n_neighbours: int) -> int:
+        # "seen occupied, never seen through" needs grow_max_hits scans, or half of them in a short sequence
+        return min(self.params.grow_max_hits, max(2, -(-n_neighbours // 2)))
+
+    def _grow_3d(
+        self,
+        xyz: np.ndarray,
+        moving: np.ndarray,
+        active: np.ndarray,
+        normals: np.ndarray,
+        n_free: np.ndarray,
+        n_hit_far: np.ndarray,
+        n_far: int,
+    ) -> np.ndarray:
+        """(N,) bool points joined by `grow_3d` from the moving points; level surfaces and points confirmed static
+        (by the far band's hits) are closed to it."""
+        p = self.params
+        level = np.abs(np.nan_to_num(normals[:, 2])) > p.ground_normal_z
+        static = (n_free == 0) & (n_hit_far >= self._max_hits(n_far)) & (p.grow_max_hits > 0)
+        open_ = active & ~moving & ~level & ~static
+        return grow_3d(xyz, moving, open_, radius=p.grow_radius, steps=p.grow_radius_steps)
 
     def _grow(
         self,
@@ -231,8 +273,7 @@ class GeometricDetector:
         n_neighbours: int,
     ) -> np.ndarray:
         p = self.params
-        # "seen occupied, never seen through" needs grow_max_hits scans, or half of them in a short sequence
-        max_hits = min(p.grow_max_hits, max(2, -(-n_neighbours // 2)))
+        max_hits = self._max_hits(n_neighbours)
         win = index >= 0
         idx = np.where(win, index, 0)
         seeds = win & moving[idx]
