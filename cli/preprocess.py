@@ -56,6 +56,12 @@ def preprocess(
         bool,
         typer.Option("--drift-uncorrected", help="With --drift on KITTI: a second run without the 0.205 deg fix."),
     ] = False,
+    residuals: Annotated[
+        int,
+        typer.Option(
+            "--residuals", help="Also cache N LMNet residual images per scan (lmnet / residual variants read them)."
+        ),
+    ] = 0,
     quiet: QuietOpt = False,
     executor: ExecutorOpt = "serial",
     ray_address: RayAddressOpt = None,
@@ -67,6 +73,7 @@ def preprocess(
 
       sgmos-tools preprocess data/semantickitti --sequence 08 --out stores/08
       sgmos-tools preprocess drive.mcap --topic /points --sensor os1-64 --out stores/drive
+      sgmos-tools preprocess data/semantickitti --sequence 08 --residuals 8 --out stores/08
     """
     from sgmos_tools.pipelines.preprocess import preprocess_input
     from sgmos_tools.pipelines.progress import RichProgress
@@ -88,6 +95,7 @@ def preprocess(
             deskew=deskew,
             report_drift=drift,
             drift_uncorrected=drift_uncorrected,
+            residuals=residuals,
             progress=RichProgress(console, disable=quiet),
             executor=ex,
         )

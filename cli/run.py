@@ -59,6 +59,9 @@ def run(
         list[str] | None,
         typer.Option("--geo", help="Geometric-method parameter KEY=VALUE (repeatable), e.g. --geo near=15."),
     ] = None,
+    residuals: Annotated[
+        int, typer.Option("--residuals", help="Preprocess also caches N LMNet residual images per scan.")
+    ] = 0,
     device: DeviceOpt = "auto",
     threads: ThreadsOpt = 1,
     workers: WorkersOpt = 0,
@@ -101,6 +104,7 @@ def run(
             poses_topic=poses_topic,
             frames=frames,
             workers=workers,
+            residuals=residuals,
             voxel=voxel,
             dilate=dilate,
             map=not no_map,

@@ -19,6 +19,7 @@ from sgmos_tools.io.kitti import read_poses
 from sgmos_tools.io.point_times import MAX_SWEEP_S, sanitize_point_times
 from sgmos_tools.io.source import Scan, ScanSource
 from sgmos_tools.projection import project
+from sgmos_tools.residual_cache import MAX_RESIDUALS
 from sgmos_tools.scan_checks import MAX_COORD_M, MIN_POINTS, RANGE_MARGIN, ScanCheck, ScanCheckLog, check_scan
 from sgmos_tools.sensors import Sensor
 from sgmos_tools.store import ScanRecord, SequenceStore, StoreWriter
@@ -115,9 +116,11 @@ def preprocess_source(
     report_drift: bool = False,
     drift_uncorrected: bool = False,
     deskew: str = "auto",
+    residuals: int = 0,
     progress: Progress | None = None,
 ) -> PreprocessResult:
-    """Project every scan of ``source`` into a store at ``out``; poses by ``poses``.
+    """Project every scan of ``source`` into a store at ``out``; poses by ``poses``; with ``residuals`` N, cache
+    N LMNet residual images per scan (sgmos_tools/residual_cache.py; resumable like the scans).
 
     ``poses``: 'auto' (the dataset's when present, else KISS-ICP), 'kiss-icp', 'dataset', or a KITTI pose file
     (LiDAR frame). A second run with the same parameters resumes, skipping completed scans. With dataset poses and
@@ -259,6 +262,11 @@ def preprocess_source(
         stats=stats.result(),
         extra=extra or None,
     )
+    if residuals:
+        from sgmos_tools.residual_cache import write_residuals
+
+        with progress.task(f"residual images ({residuals} per scan)", total=len(store)) as bar:
+            store = write_residuals(store, residuals, on_scan=bar.advance)
     return PreprocessResult(
         store,
         len(records),
@@ -324,6 +332,7 @@ def preprocess_input(
     deskew: str = "auto",
     report_drift: bool = False,
     drift_uncorrected: bool = False,
+    residuals: int = 0,
     progress: Progress | None = None,
     executor: Executor | None = None,
 ) -> list[PreprocessResult]:
@@ -337,6 +346,8 @@ def preprocess_input(
     from sgmos_tools.io.detect import open_sources
     from sgmos_tools.sensors import get_sensor
 
+    if not 0 <= residuals <= MAX_RESIDUALS:
+        raise ConfigError(f"--residuals must be 1..{MAX_RESIDUALS} (or 0: none), got {residuals}")
     declared = data_sensor(input)
     if sensor is None:
         sensor_obj = declared[0] if declared is not None else get_sensor("hdl64")
@@ -348,7 +359,7 @@ def preprocess_input(
     if poses_topic is not None and poses == "auto":
         poses = "dataset"  # the log source serves the topic's poses as its dataset poses
     opts = {"poses": poses, "force": force, "workers": workers, "report_drift": report_drift,
-            "drift_uncorrected": drift_uncorrected, "deskew": deskew}  # fmt: skip
+            "drift_uncorrected": drift_uncorrected, "deskew": deskew, "residuals": residuals}  # fmt: skip
     tasks = []
     for src in sources:
         name = getattr(src, "sequence", src.path.stem)

@@ -187,6 +187,7 @@ def run_all(
     poses_topic: str | None = None,
     frames: str | None = None,
     workers: int = 0,
+    residuals: int = 0,
     voxel: float = 0.1,
     dilate: float = 0.3,
     map: bool = True,
@@ -217,7 +218,7 @@ def run_all(
     if model is None and guess_kind(input) != "store":
         sensor = _uniform_for_geometric(input, sensor)
     pre_kw = dict(sensor=sensor, poses=poses, sequences=sequences, topic=topic, poses_topic=poses_topic)
-    pre_kw |= dict(frames=frames, workers=workers)
+    pre_kw |= dict(frames=frames, workers=workers, residuals=residuals)
     stores, pre_sec, warnings = _stores(input, out, pre_kw, force, progress, executor)
     method = "geometric" if model is None else "network"
     chunk = default_chunk(executor, chunk)

@@ -180,6 +180,24 @@ def make_validator(
     return validate_semantic
 
 
+def residual_source(model: Any, stores: list[SequenceStore], stage: str, augment: bool) -> str | None:
+    """Where a variant with residual inputs gets them: 'cached ...' when every store's cache covers its N (and
+    no augmentation moves the scans), else 'computed ...' with the reason; None for variants without them.
+    All stores or none: the cache holds the same numbers, but one source per run keeps the provenance simple."""
+    from sgmos_tools.residual_cache import cached_residuals
+
+    n = model.variant.residuals if stage == "mos" and "residual" in model.variant.inputs else 0
+    if n == 0:
+        return None
+    if augment:
+        return f"computed on the fly ({n} per scan; augmentation moves the scans, so cached ones do not apply)"
+    have = [cached_residuals(s, n, model.sensor) for s in stores]
+    if all(have):
+        return f"cached in the stores (preprocess --residuals; {n} of {min(have)} per scan used)"
+    missing = [str(s.root) for s, h in zip(stores, have, strict=True) if not h]
+    return f"computed on the fly ({n} per scan; no usable cache of {n}+ in {', '.join(missing)})"
+
+
 def _take_semantic(model: Any, donor: Any, init: Any) -> None:
     """Copy the semantic module of the --init checkpoint into a new variant (same module type required)."""
     if model.semantic is None:
@@ -216,6 +234,8 @@ def train(
     mos_net: str | None = None,
     every: int = 1,
     lr: float = 0.01,
+    lr_decay: float = 0.99,
+    warmup_epochs: int = 1,
     seed: int = 0,
     augment: bool = True,
     amp: bool = True,
@@ -246,7 +266,8 @@ def train(
     out = Path(out)
     if out.suffix != ".pt":
         raise ConfigError(f"--out must name a .pt file, got {out}")
-    cfg = TrainConfig(epochs=epochs, batch=batch, workers=workers, lr=lr, stage=stage, seed=seed, amp=amp)
+    cfg = TrainConfig(epochs=epochs, batch=batch, workers=workers, lr=lr, lr_decay=lr_decay,
+                      warmup_epochs=warmup_epochs, stage=stage, seed=seed, amp=amp)  # fmt: skip
     cfg.check()
     if stage == "semantic" and labels != "ground-truth":
         raise ConfigError("--stage semantic trains on ground-truth semantic labels only")
@@ -292,6 +313,9 @@ def train(
         if val_store is not None and (val_store.sensor.H, val_store.sensor.W) != (model.sensor.H, model.sensor.W):
             raise ConfigError(f"validation store {val_store.root} holds {val_store.sensor.H}x{val_store.sensor.W}")
         model = model.to(dev)
+        cached = residual_source(model, train_stores, cfg.stage, augment)
+        if cached is not None:
+            progress.log(f"residual images: {cached}")
         ds = MOSDataset(
             train_stores,
             labels=point_labels,
@@ -299,6 +323,7 @@ def train(
             stage=cfg.stage,
             augment=Augmenter(seed=seed) if augment else None,
             every=every,
+            residuals=model.variant.residuals if cached is not None and cached.startswith("cached") else 0,
         )
         if state is not None:
             weights = torch.tensor(state["weights"], dtype=torch.float32)
@@ -316,6 +341,7 @@ def train(
             "init": None if init is None else str(init),
             "variant": model.variant.to_dict(),
             "every": every,
+            "residual_images": cached,
             "config": asdict(cfg),
             "class_weights": weights.tolist(),
             "world_size": dist.world,

@@ -171,6 +171,13 @@ class SequenceStore:
         return self.root / "predictions"
 
 
+def update_manifest(root: str | Path, **keys: Any) -> None:
+    """Set top-level keys of a store's manifest (atomically), e.g. the residual cache entry of a later pass."""
+    m = read_manifest(Path(root))
+    m.update(keys)
+    atomic_write_text(Path(root) / MANIFEST, json.dumps(m, indent=1, default=str) + "\n")
+
+
 def open_store(root: str | Path) -> SequenceStore:
     """Open a finished sequence store for reading."""
     return SequenceStore(root)
@@ -200,6 +207,7 @@ class StoreWriter:
         self.digest = params_digest(self.params)
         self.points_ref = points_ref
         self.resumed = False
+        self._carry: dict[str, Any] = {}  # manifest entries of later passes that a resumed run keeps
         self._prepare(force)
 
     def _prepare(self, force: bool) -> None:
@@ -219,6 +227,7 @@ class StoreWriter:
                 self._wipe()
             else:
                 self.resumed = True
+                self._carry = {k: old[k] for k in ("residuals",) if k in old}
         elif root.is_dir() and any(root.iterdir()) and not force:
             raise StoreError(root, "output folder is not empty and holds no store; use --force or another --out")
         elif force and root.is_dir():
@@ -227,7 +236,8 @@ class StoreWriter:
         self._write_manifest({"complete": False})
 
     def _wipe(self) -> None:
-        for sub in ("range", "index", "pixels", "points", "raw_points", "labels", "point_times", "predictions"):
+        for sub in ("range", "index", "pixels", "points", "raw_points", "labels", "point_times", "predictions",
+                    "residuals"):  # fmt: skip
             shutil.rmtree(self.root / sub, ignore_errors=True)
         for f in ("poses.npy", "poses.txt", "poses.tum", "times.npy", MANIFEST):
             (self.root / f).unlink(missing_ok=True)
@@ -243,6 +253,7 @@ class StoreWriter:
             "sensor": self.sensor.to_dict(),
             "params": self.params,
             "points_ref": self.points_ref,
+            **self._carry,
             **extra,
         }
         atomic_write_text(self.root / MANIFEST, json.dumps(m, indent=1, default=str) + "\n")

@@ -151,12 +151,19 @@ class SGMOS(nn.Module):
         return bool(FEATURE_INPUTS & set(self.variant.inputs))
 
     def mos_input(
-        self, ranges: torch.Tensor, rel_poses: torch.Tensor, features: torch.Tensor | None = None
+        self,
+        ranges: torch.Tensor,
+        rel_poses: torch.Tensor,
+        features: torch.Tensor | None = None,
+        *,
+        residuals: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """The input of the MOS module, the variant's parts in order (default [R0 normalised, F0, F1->0, ...]).
 
         ``features`` (B, S', n_semantic, H, W), S' >= the variant's feature scans: semantic features computed
         before (a sequence reuses the previous scan's); by default they are computed here from ``ranges``.
+        ``residuals`` (B, N, H, W), N >= the variant's: residual images cached in the store (residual_cache.py),
+        the same numbers as computed here from ``ranges``.
         """
         self._check(ranges, rel_poses)
         v = self.variant
@@ -169,7 +176,7 @@ class SGMOS(nn.Module):
             if name == "r0":
                 parts.append(self.normalise(ranges[:, 0]))
             elif name == "residual":
-                parts.append(residual_images(ranges, rel_poses, v.residuals, self.sensor))
+                parts.append(self._residuals(ranges, rel_poses, residuals))
             else:
                 assert feats is not None
                 if name == "f0":
@@ -182,22 +189,42 @@ class SGMOS(nn.Module):
                     parts += [feats[:, k] for k in range(1, v.scans)]
         return torch.cat(parts, dim=1)
 
+    def _residuals(self, ranges: torch.Tensor, rel_poses: torch.Tensor, cached: torch.Tensor | None) -> torch.Tensor:
+        """The variant's N residual images: the cached ones when given (checked for shape), else computed."""
+        n = self.variant.residuals
+        if cached is None:
+            return residual_images(ranges, rel_poses, n, self.sensor)
+        B, H, W = ranges.shape[0], self.sensor.H, self.sensor.W
+        if cached.ndim != 4 or cached.shape[0] != B or cached.shape[1] < n or tuple(cached.shape[2:]) != (H, W):
+            raise ValueError(f"cached residuals must be ({B}, >={n}, {H}, {W}), got {tuple(cached.shape)}")
+        return cached[:, :n].to(ranges.dtype)
+
     def forward_logits(
-        self, ranges: torch.Tensor, rel_poses: torch.Tensor, features: torch.Tensor | None = None
+        self,
+        ranges: torch.Tensor,
+        rel_poses: torch.Tensor,
+        features: torch.Tensor | None = None,
+        *,
+        residuals: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """MOS scores before the softmax, (B, 3, H, W) (for a numerically stable loss); what the MOS stage trains,
         so the semantics-at-end mask of ``forward`` is not in it."""
         if self.mos is None:
             self._check(ranges, rel_poses)
             return torch.log(self._movable_probs(self.semantic_features(ranges[:, :1])[:, 0]).clamp_min(1e-12))
-        return self.mos.forward_logits(self.mos_input(ranges, rel_poses, features))
+        return self.mos.forward_logits(self.mos_input(ranges, rel_poses, features, residuals=residuals))
 
     def forward(
-        self, ranges: torch.Tensor, rel_poses: torch.Tensor, features: torch.Tensor | None = None
+        self,
+        ranges: torch.Tensor,
+        rel_poses: torch.Tensor,
+        features: torch.Tensor | None = None,
+        *,
+        residuals: torch.Tensor | None = None,
     ) -> torch.Tensor:
         if self.mos is None:
             return torch.exp(self.forward_logits(ranges, rel_poses))
-        probs = torch.softmax(self.forward_logits(ranges, rel_poses, features), dim=1)
+        probs = torch.softmax(self.forward_logits(ranges, rel_poses, features, residuals=residuals), dim=1)
         if self.variant.semantics_at_end:
             sem = self.semantic_features(ranges[:, :1])[:, 0].argmax(dim=1)
             movable = torch.zeros_like(sem, dtype=torch.bool)

@@ -17,6 +17,7 @@ from ..errors import ConfigError, InputError
 from ..geometry import relative_pose
 from ..io.kitti import read_label
 from ..labels import MOS_UNLABELED, NUM_SEMANTIC, to_mos, to_semantic20
+from ..residual_cache import read_residuals
 from ..store import SequenceStore
 from .augment import Augmenter
 
@@ -112,6 +113,7 @@ class MOSDataset(Dataset):
         stage: str = "mos",
         augment: Augmenter | None = None,
         every: int = 1,
+        residuals: int = 0,
     ) -> None:
         if every < 1:
             raise ConfigError(f"--every must be at least 1, got {every}")
@@ -127,6 +129,9 @@ class MOSDataset(Dataset):
         self.n_scans = n_scans
         self.stage = stage
         self.augment = augment
+        if residuals and augment is not None:
+            raise ConfigError("cached residuals describe the stored scans; with augmentation they are computed")
+        self.residuals = residuals  # cached residual images per sample (residual_cache.py), 0: none read
         # every k-th scan of each store (the paper's ablation subset, sampled at equal intervals); a sample's
         # previous scans stay the adjacent ones
         self.items = [(si, t) for si, s in enumerate(stores) for t in range(0, len(s), every)]
@@ -155,11 +160,14 @@ class MOSDataset(Dataset):
         if self.augment is not None:
             rng = np.random.default_rng([self.augment.seed, self.epoch, i])
             ranges, poses, target = self.augment(ranges, poses, target, store.sensor, rng)
-        return {
+        item = {
             "ranges": torch.from_numpy(np.ascontiguousarray(ranges, dtype=np.float32)),
             "poses": torch.from_numpy(np.ascontiguousarray(poses, dtype=np.float32)),
             "target": torch.from_numpy(target),
         }
+        if self.residuals:
+            item["residuals"] = torch.from_numpy(read_residuals(store, t, self.residuals))
+        return item
 
     def class_counts(self) -> np.ndarray:
         """Pixel count per class over all samples (no augmentation), for the class weights."""

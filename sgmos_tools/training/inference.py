@@ -14,24 +14,41 @@ import torch
 from torch.utils.data import DataLoader, Dataset
 
 from ..labels import MOS_MOVING, MOS_STATIC
+from ..residual_cache import cached_residuals, read_residuals
 from ..store import SequenceStore
 from .dataset import previous_index, scan_inputs
 
 
 class ScanInputs(Dataset):
-    """(t, ranges, poses) of chosen scans of a store, for a DataLoader that prefetches while the network runs."""
+    """(t, ranges, poses, scans, residuals) of chosen scans of a store, for a DataLoader that prefetches while the
+    network runs; ``residuals`` n > 0 reads n cached residual images per scan (else an empty tensor)."""
 
-    def __init__(self, store: SequenceStore, indices: Sequence[int], n_scans: int) -> None:
-        self.store, self.indices, self.n_scans = store, list(indices), n_scans
+    def __init__(self, store: SequenceStore, indices: Sequence[int], n_scans: int, residuals: int = 0) -> None:
+        self.store, self.indices, self.n_scans, self.residuals = store, list(indices), n_scans, residuals
 
     def __len__(self) -> int:
         return len(self.indices)
 
-    def __getitem__(self, i: int) -> tuple[int, torch.Tensor, torch.Tensor, torch.Tensor]:
+    def __getitem__(self, i: int) -> tuple[int, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         t = self.indices[i]
         ranges, poses = scan_inputs(self.store, t, self.n_scans)
         scans = torch.tensor([previous_index(t, k) for k in range(self.n_scans)], dtype=torch.int64)
-        return t, torch.from_numpy(np.ascontiguousarray(ranges)), torch.from_numpy(poses.astype(np.float32)), scans
+        res = read_residuals(self.store, t, self.residuals) if self.residuals else np.zeros(0, dtype=np.float32)
+        return (
+            t,
+            torch.from_numpy(np.ascontiguousarray(ranges)),
+            torch.from_numpy(poses.astype(np.float32)),
+            scans,
+            torch.from_numpy(res),
+        )
+
+
+def residuals_to_read(model: torch.nn.Module, store: SequenceStore) -> int:
+    """How many cached residual images per scan the model can take from ``store`` (0: it computes its own)."""
+    variant = getattr(model, "variant", None)
+    if variant is None or getattr(model, "mos", None) is None or "residual" not in variant.inputs:
+        return 0
+    return variant.residuals if cached_residuals(store, variant.residuals, model.sensor) else 0
 
 
 class FeatureCache:
@@ -114,11 +131,13 @@ def predict_store(
     workers: int = 0,
     amp: bool = True,
     reuse_features: bool = True,
+    use_cache: bool = True,
 ) -> Iterator[PointPrediction]:
     """Yield the per-point prediction of each chosen scan (all by default), in order, in batches of ``batch``.
 
     With ``reuse_features`` each scan's semantic features are computed once and reused by the later scans that
-    take it as a previous scan (for consecutive scans about 1 / n_scans of the semantic work).
+    take it as a previous scan (for consecutive scans about 1 / n_scans of the semantic work). With ``use_cache``
+    a variant with residual inputs reads them from the store's cache when it covers them (same numbers).
     """
     device = torch.device(device)
     n_scans = int(getattr(model, "n_scans", 2))
@@ -126,7 +145,7 @@ def predict_store(
     if not idx:
         return
     loader = DataLoader(
-        ScanInputs(store, idx, n_scans),
+        ScanInputs(store, idx, n_scans, residuals_to_read(model, store) if use_cache else 0),
         batch_size=max(1, batch),
         num_workers=workers,
         pin_memory=device.type == "cuda",
@@ -135,11 +154,13 @@ def predict_store(
     model.eval()
     cache = FeatureCache(model, n_scans) if reuse_features and getattr(model, "uses_features", False) else None
     try:
-        for ts, ranges, poses, scans in loader:
+        for ts, ranges, poses, scans, res in loader:
             ranges = ranges.to(device, non_blocking=True)
             poses = poses.to(device, non_blocking=True)
+            kw = {"residuals": res.to(device, non_blocking=True)} if res.ndim == 4 else {}
             with autocast(device, amp):
-                probs = model(ranges, poses) if cache is None else model(ranges, poses, cache.batch(ranges, scans))
+                args = (ranges, poses) if cache is None else (ranges, poses, cache.batch(ranges, scans))
+                probs = model(*args, **kw)
             probs = probs.float()
             for b, t in enumerate(ts.tolist()):
                 mos, prob = points_from_probs(store, t, probs[b], ranges[b, 0, 0])

@@ -51,6 +51,8 @@ class TrainConfig:
             raise ConfigError("--workers must be 0 or more")
         if self.stage not in {"mos", "semantic"}:
             raise ConfigError(f"--stage must be mos or semantic, got {self.stage!r}")
+        if not 0.0 < self.lr_decay <= 1.0 or self.warmup_epochs < 0:
+            raise ConfigError("--lr-decay must lie in (0, 1] and the warm-up epochs be 0 or more")
 
 
 @dataclass
@@ -97,8 +99,10 @@ class StageNet(nn.Module):
         super().__init__()
         self.model, self.stage = model, stage
 
-    def forward(self, ranges: torch.Tensor, poses: torch.Tensor) -> torch.Tensor:
+    def forward(self, ranges: torch.Tensor, poses: torch.Tensor, residuals: torch.Tensor | None = None) -> torch.Tensor:
         if self.stage == "mos":
+            if residuals is not None:  # cached in the store (residual_cache.py)
+                return self.model.forward_logits(ranges, poses, residuals=residuals)
             return self.model.forward_logits(ranges, poses)
         return self.model.semantic.forward_logits(self.model.normalise(ranges[:, 0]))
 
@@ -234,8 +238,9 @@ def run_training(
                 ranges = batch["ranges"].to(device, non_blocking=True)
                 poses = batch["poses"].to(device, non_blocking=True)
                 target = batch["target"].to(device, non_blocking=True)
+                res = batch.get("residuals")
                 with autocast(device, use_amp):
-                    logits = net(ranges, poses)
+                    logits = net(ranges, poses) if res is None else net(ranges, poses, res.to(device))
                 loss = criterion(logits, target)
                 opt.zero_grad(set_to_none=True)
                 scaler.scale(loss).backward()
