@@ -125,7 +125,13 @@ def _stores(
 ) -> tuple[list[SequenceStore], float, list[str]]:
     """Stage 1 (projection and poses): the input's stores; an input that already is a store is used as it is."""
     if guess_kind(input) == "store":
-        return [open_store(input)], 0.0, []
+        store = open_store(input)
+        if preprocess_kw.get("residuals"):  # a store input still gets the cache it was asked for
+            from sgmos_tools.residual_cache import write_residuals
+
+            with progress.task("residual images", total=len(store)) as bar:
+                store = write_residuals(store, preprocess_kw["residuals"], on_scan=bar.advance)
+        return [store], 0.0, []
     from .preprocess import preprocess_input
 
     results, sec = _timed(

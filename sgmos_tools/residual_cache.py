@@ -76,7 +76,8 @@ def read_residuals(store: SequenceStore, t: int, n: int) -> np.ndarray:
 
 def write_residuals(store: SequenceStore, n: int, *, on_scan: Callable[[], None] | None = None) -> SequenceStore:
     """Compute and cache ``n`` residuals per scan; resumes (scans already written with the same N, geometry and
-    poses are kept), each file written atomically, the manifest marked complete last. Returns the reopened store."""
+    poses are kept), each file written atomically, the manifest marked complete last; a complete cache of more
+    than ``n`` is kept as it is. Returns the reopened store."""
     from .projection.residual import residual_stack
     from .training.dataset import scan_inputs
 
@@ -86,7 +87,7 @@ def write_residuals(store: SequenceStore, n: int, *, on_scan: Callable[[], None]
     entry = _entry(store, n)
     old = store.manifest.get("residuals")
     same = isinstance(old, dict) and all(old.get(k) == v for k, v in entry.items())
-    if same and old.get("complete"):
+    if cached_residuals(store, n):  # a complete cache of N >= n with these geometry and poses serves as it is
         return store
     if not same:
         shutil.rmtree(folder, ignore_errors=True)

@@ -163,3 +163,21 @@ def test_preprocess_cli_records_the_cache_in_the_manifest(kitti_seq, tmp_path: P
     args[3] = str(tmp_path / "T")
     r = runner.invoke(app, [*args, "--frames", "0:3", "--residuals", "16", "--quiet"])
     assert r.exit_code == 2 and "--residuals must be 1..15" in r.output and not (tmp_path / "T").exists()
+
+
+def test_runs_preprocess_step_passes_the_option_through(kitti_seq, synthetic, tmp_path: Path) -> None:
+    from sgmos_tools.pipelines.executor import SerialExecutor
+    from sgmos_tools.pipelines.progress import NullProgress
+    from sgmos_tools.pipelines.run import _stores
+
+    kw = {"sensor": "hdl64-512", "poses": "dataset", "frames": "0:2", "residuals": 1}
+    (store,), _, _ = _stores(kitti_seq, tmp_path / "run", kw, False, NullProgress(), SerialExecutor())
+    assert cached_residuals(store, 1) == 1 and len(list((store.root / RESIDUALS_DIR).glob("*.npy"))) == 2
+    # an input that already is a store gets the cache too (and nothing else of it changes)
+    ranges = {f.name: f.stat().st_mtime_ns for f in (synthetic.root / "range").glob("*.npy")}
+    (again,), _, _ = _stores(synthetic.root, tmp_path / "r2", {"residuals": 3}, False, NullProgress(), SerialExecutor())
+    assert cached_residuals(again, 3) == 3
+    files = {f.name: f.stat().st_mtime_ns for f in (synthetic.root / RESIDUALS_DIR).glob("*.npy")}
+    assert cached_residuals(write_residuals(again, 2), 2) == 3  # a cache of 3 covers 2: kept, not rewritten
+    assert {f.name: f.stat().st_mtime_ns for f in (synthetic.root / RESIDUALS_DIR).glob("*.npy")} == files
+    assert {f.name: f.stat().st_mtime_ns for f in (synthetic.root / "range").glob("*.npy")} == ranges
