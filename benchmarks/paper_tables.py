@@ -35,8 +35,8 @@ ORDERINGS = (  # the paper's claims, as (better row, worse row, what it shows)
     ("sgmos", "ss-rangenet-mos-rangenet", "SalsaNext modules beat RangeNet++"),
 )
 SCAN_ROWS = tuple(f"scans-{n}" for n in range(3, 9))
-# the rows the orderings need first (a run cut short still answers them); the heavy many-scan rows last
-PRIORITY = ("sgmos", "rxyzi-range-residual", "rxyzi-features-concat", "rxyzi", "features", "scans-3")
+# the rows the orderings need first, then the second seeds (a run cut short still answers them); heavy rows last
+PRIORITY = ("sgmos", "rxyzi-range-residual", "rxyzi-features-concat", "rxyzi")
 HEAVY = ("ss-rangenet-mos-salsanext", "ss-salsanext-mos-rangenet", "ss-rangenet-mos-rangenet", *SCAN_ROWS[1:])
 
 
@@ -128,14 +128,14 @@ def markdown(results: dict[str, Any], args: argparse.Namespace, seconds: float) 
     lines = [
         f"Simulated data, {args.rows} x {args.cols} (HDL-64E field of view), width {args.width} for SalsaNext and "
         f"RangeNet++ alike (published: 32); training seeds {', '.join(map(str, args.train_seeds))} ({args.frames} "
-        f"scans each; MOS rows on every {args.every}th of them at equal intervals, as the paper's ablation "
-        f"subset), best of "
-        f"{args.epochs} MOS epochs chosen on seed {args.val_seed} ({args.val_frames} scans, "
-        f"'val'), reported on held-out seed {args.test_seed} ({args.test_frames} scans, 'test': point-level moving "
-        f"IoU after the kNN vote; nothing was chosen on it). Semantic modules: {args.semantic_epochs} epochs, then "
-        f"frozen; lr {args.lr}, decay {args.lr_decay} per epoch after {args.warmup_epochs} warm-up epoch(s); no "
-        f"augmentation; batch {args.batch}; weights seed {args.seed}, rows in the last column retrained with seed "
-        f"{args.repeat_seed}. {done} of {len(PAPER_ROWS)} rows, wall time {seconds / 60:.0f} min on {args.threads} "
+        f"scans each; MOS rows on one scan in {args.every}, the paper's equal-interval ablation subset when > 1), "
+        f"best of {args.epochs} MOS epochs chosen on seed {args.val_seed} ({args.val_frames} scans, 'val'), "
+        f"reported on held-out seed {args.test_seed} ({args.test_frames} scans, 'test': point-level moving IoU "
+        f"after the kNN vote; nothing was chosen on it). Semantic modules: {args.semantic_epochs} epochs (batch "
+        f"{args.semantic_batch}), then frozen; lr {args.lr}, decay {args.lr_decay} per epoch after "
+        f"{args.warmup_epochs} warm-up epoch(s); no augmentation; MOS batch {args.batch}; weights seed {args.seed}, "
+        f"rows in the last column retrained with seed {args.repeat_seed}. {done} of {len(PAPER_ROWS)} rows, wall "
+        f"time {seconds / 60:.0f} min on {args.threads} "
         f"torch thread(s) of a shared 2-core CPU.",
         "",
         "| variant | paper row | MOS inputs | params (paper size) | paper IoU % (val) | ours: val % | ours: test % "
@@ -170,7 +170,7 @@ def markdown(results: dict[str, Any], args: argparse.Namespace, seconds: float) 
     scans = [results[s]["test"]["iou_moving"] for s in SCAN_ROWS if s in results]
     two = mean("sgmos")
     if two is not None and scans:
-        enough = "yes" if max(scans) - two <= (noise or 0.0) else "no (more scans clearly better)"
+        enough = "not contradicted (within noise)" if max(scans) - two <= (noise or 0.0) else "no (more scans better)"
         lines.append(
             f"| 2 scans enough (no row of 3..8 scans above 2 by more than the noise) | 60.5 vs 54.4..60.0 | "
             f"{pct(two)} vs {pct(min(scans))}..{pct(max(scans))} ({len(scans)} of 6 rows) | {enough} |"
@@ -192,10 +192,11 @@ def main() -> None:
     ap.add_argument("--val-frames", type=int, default=20)
     ap.add_argument("--test-seed", type=int, default=21)
     ap.add_argument("--test-frames", type=int, default=60)
-    ap.add_argument("--every", type=int, default=2, help="MOS rows train on every k-th scan (the paper's subset)")
+    ap.add_argument("--every", type=int, default=1, help="MOS rows train on every k-th scan (the paper's subset)")
     ap.add_argument("--semantic-epochs", type=int, default=3)
     ap.add_argument("--epochs", type=int, default=4, help="MOS epochs per row")
-    ap.add_argument("--batch", type=int, default=4)
+    ap.add_argument("--batch", type=int, default=2, help="MOS rows (the paper's ablations: 2)")
+    ap.add_argument("--semantic-batch", type=int, default=4)
     ap.add_argument("--lr", type=float, default=0.01)
     ap.add_argument("--lr-decay", type=float, default=0.99, help="lr factor per epoch after the warm-up")
     ap.add_argument("--warmup-epochs", type=int, default=1)
@@ -263,7 +264,7 @@ def main() -> None:
         if f"_semantic_{arch}" not in results:
             r = run_train(
                 stores, ckpt, val=val.root, epochs=args.semantic_epochs, stage="semantic", variant=variant,
-                width=args.width, seed=args.seed, **common,
+                width=args.width, seed=args.seed, **{**common, "batch": args.semantic_batch},
             )  # fmt: skip
             results[f"_semantic_{arch}"] = {"val_miou_pixel": r.best_val, "seconds": r.seconds}
             save()
