@@ -16,6 +16,8 @@ Layout (format version 1)::
     STORE/poses.tum              the same poses with the scan times in TUM format (for evo)
     STORE/times.npy              (N,) scan times in seconds
     STORE/predictions/           written by `segment` (NNNNNN.label, 9 static / 251 moving)
+    STORE/residuals/NNNNNN.npy   (N, H, W) float32 LMNet residual images, by `preprocess --residuals N`
+                                 (residual_cache.py; the manifest's ``residuals`` entry says N and when they apply)
 
 Per-scan .npy files are written atomically and memory-map on read, which gives training random access to any
 scan at no parsing cost, lets a resumed run see exactly which scans are complete (the range image is written last),
