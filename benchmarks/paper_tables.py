@@ -124,11 +124,12 @@ def markdown(results: dict[str, Any], args: argparse.Namespace, seconds: float) 
         return sum(f) / len(f) if f else None
 
     noise = seed_noise(results)
+    subset = "every scan" if args.every == 1 else f"one scan in {args.every}: the paper's equal-interval subset"
     done = sum(1 for name, *_ in PAPER_ROWS if name in results)
     lines = [
         f"Simulated data, {args.rows} x {args.cols} (HDL-64E field of view), width {args.width} for SalsaNext and "
         f"RangeNet++ alike (published: 32); training seeds {', '.join(map(str, args.train_seeds))} ({args.frames} "
-        f"scans each; MOS rows on one scan in {args.every}, the paper's equal-interval ablation subset when > 1), "
+        f"scans each; MOS rows on {subset}), "
         f"best of {args.epochs} MOS epochs chosen on seed {args.val_seed} ({args.val_frames} scans, 'val'), "
         f"reported on held-out seed {args.test_seed} ({args.test_frames} scans, 'test': point-level moving IoU "
         f"after the kNN vote; nothing was chosen on it). Semantic modules: {args.semantic_epochs} epochs (batch "
