@@ -125,7 +125,13 @@ def _stores(
 ) -> tuple[list[SequenceStore], float, list[str]]:
     """Stage 1 (projection and poses): the input's stores; an input that already is a store is used as it is."""
     if guess_kind(input) == "store":
-        return [open_store(input)], 0.0, []
+        store = open_store(input)
+        if preprocess_kw.get("residuals"):  # a store input still gets the cache it was asked for
+            from sgmos_tools.residual_cache import write_residuals
+
+            with progress.task("residual images", total=len(store)) as bar:
+                store = write_residuals(store, preprocess_kw["residuals"], on_scan=bar.advance)
+        return [store], 0.0, []
     from .preprocess import preprocess_input
 
     results, sec = _timed(
@@ -187,6 +193,7 @@ def run_all(
     poses_topic: str | None = None,
     frames: str | None = None,
     workers: int = 0,
+    residuals: int = 0,
     voxel: float = 0.1,
     dilate: float = 0.3,
     map: bool = True,
@@ -217,7 +224,7 @@ def run_all(
     if model is None and guess_kind(input) != "store":
         sensor = _uniform_for_geometric(input, sensor)
     pre_kw = dict(sensor=sensor, poses=poses, sequences=sequences, topic=topic, poses_topic=poses_topic)
-    pre_kw |= dict(frames=frames, workers=workers)
+    pre_kw |= dict(frames=frames, workers=workers, residuals=residuals)
     stores, pre_sec, warnings = _stores(input, out, pre_kw, force, progress, executor)
     method = "geometric" if model is None else "network"
     chunk = default_chunk(executor, chunk)

@@ -16,6 +16,8 @@ Layout (format version 1)::
     STORE/poses.tum              the same poses with the scan times in TUM format (for evo)
     STORE/times.npy              (N,) scan times in seconds
     STORE/predictions/           written by `segment` (NNNNNN.label, 9 static / 251 moving)
+    STORE/residuals/NNNNNN.npy   (N, H, W) float32 LMNet residual images, by `preprocess --residuals N`
+                                 (residual_cache.py; the manifest's ``residuals`` entry says N and when they apply)
 
 Per-scan .npy files are written atomically and memory-map on read, which gives training random access to any
 scan at no parsing cost, lets a resumed run see exactly which scans are complete (the range image is written last),
@@ -171,6 +173,13 @@ class SequenceStore:
         return self.root / "predictions"
 
 
+def update_manifest(root: str | Path, **keys: Any) -> None:
+    """Set top-level keys of a store's manifest (atomically), e.g. the residual cache entry of a later pass."""
+    m = read_manifest(Path(root))
+    m.update(keys)
+    atomic_write_text(Path(root) / MANIFEST, json.dumps(m, indent=1, default=str) + "\n")
+
+
 def open_store(root: str | Path) -> SequenceStore:
     """Open a finished sequence store for reading."""
     return SequenceStore(root)
@@ -200,6 +209,7 @@ class StoreWriter:
         self.digest = params_digest(self.params)
         self.points_ref = points_ref
         self.resumed = False
+        self._carry: dict[str, Any] = {}  # manifest entries of later passes that a resumed run keeps
         self._prepare(force)
 
     def _prepare(self, force: bool) -> None:
@@ -219,6 +229,7 @@ class StoreWriter:
                 self._wipe()
             else:
                 self.resumed = True
+                self._carry = {k: old[k] for k in ("residuals",) if k in old}
         elif root.is_dir() and any(root.iterdir()) and not force:
             raise StoreError(root, "output folder is not empty and holds no store; use --force or another --out")
         elif force and root.is_dir():
@@ -227,7 +238,8 @@ class StoreWriter:
         self._write_manifest({"complete": False})
 
     def _wipe(self) -> None:
-        for sub in ("range", "index", "pixels", "points", "raw_points", "labels", "point_times", "predictions"):
+        for sub in ("range", "index", "pixels", "points", "raw_points", "labels", "point_times", "predictions",
+                    "residuals"):  # fmt: skip
             shutil.rmtree(self.root / sub, ignore_errors=True)
         for f in ("poses.npy", "poses.txt", "poses.tum", "times.npy", MANIFEST):
             (self.root / f).unlink(missing_ok=True)
@@ -243,6 +255,7 @@ class StoreWriter:
             "sensor": self.sensor.to_dict(),
             "params": self.params,
             "points_ref": self.points_ref,
+            **self._carry,
             **extra,
         }
         atomic_write_text(self.root / MANIFEST, json.dumps(m, indent=1, default=str) + "\n")
