@@ -151,5 +151,11 @@ def test_compiled_vote_equals_the_torch_vote_and_the_reference(seed):
         np.testing.assert_array_equal(got, want)
         np.testing.assert_array_equal(got, reference(rimg, pred, pr, rows, cols, **kw))
         assert 0.05 < (got == 2).mean() < 0.95
+    # a point whose own range is not finite takes the compiled kernel's other selection path: still the torch vote
+    bad = pr.copy()
+    bad[20:26] = [np.inf, np.nan, -np.inf, np.inf, np.nan, np.nan]
+    for kw in ({}, {"k": 7, "size": 3, "sigma": 0.5, "cutoff": 0.3}, {"k": 9, "cutoff": 0.0}):
+        np.testing.assert_array_equal(knn_vote_compiled(rimg, probs, bad, rows, cols, **kw),
+                                      vote(rimg, pred, bad, rows, cols, **kw))  # fmt: skip
     with pytest.raises(ValueError, match="outside"):
         knn_vote_compiled(rimg, probs, pr, np.full(n, H), cols)

@@ -58,6 +58,18 @@ def _cell(x: float, y: float, z: float, origin: np.ndarray, radius: float) -> tu
     return True, np.int64(fx), np.int64(fy), np.int64(fz)
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _around(
+    cx: np.int64, cy: np.int64, cz: np.int64, j: int, table: np.ndarray, cell_keys: np.ndarray, shift: np.uint64
+) -> np.int64:  # pragma: no cover - compiled
+    """Index of the j-th of the 27 cells around cell (cx, cy, cz) (j = 13: the cell itself); -1 when that cell
+    holds no point or lies off the grid. The one neighbourhood walk of the search kernels below."""
+    ix, iy, iz = cx + j // 9 - 1, cy + (j // 3) % 3 - 1, cz + j % 3 - 1
+    if ix < 0 or iy < 0 or iz < 0 or ix >= _LIMIT or iy >= _LIMIT or iz >= _LIMIT:
+        return -1
+    return _find(_key(ix, iy, iz), table, cell_keys, shift)
+
+
 @numba.njit(cache=True, nogil=True)
 def _build(pts: np.ndarray, origin: np.ndarray, radius: float, table: np.ndarray, shift: np.uint64) -> tuple:
     """Hash every point's cell: (cell keys, cell starts, points grouped by cell, their input indices)."""
@@ -125,11 +137,7 @@ def _within_kernel(
             continue
         for k in range(27):
             # k = 0 is the own cell; then the 26 around it
-            j = (k + 13) % 27
-            ix, iy, iz = cx + j // 9 - 1, cy + (j // 3) % 3 - 1, cz + j % 3 - 1
-            if ix < 0 or iy < 0 or iz < 0 or ix >= _LIMIT or iy >= _LIMIT or iz >= _LIMIT:
-                continue
-            c = _find(_key(ix, iy, iz), table, cell_keys, shift)
+            c = _around(cx, cy, cz, (k + 13) % 27, table, cell_keys, shift)
             if c < 0:
                 continue
             for p in range(starts[c], starts[c + 1]):
@@ -163,10 +171,7 @@ def _nearest_query_kernel(
         if not ok:
             continue
         for j in range(27):
-            ix, iy, iz = cx + j // 9 - 1, cy + (j // 3) % 3 - 1, cz + j % 3 - 1
-            if ix < 0 or iy < 0 or iz < 0 or ix >= _LIMIT or iy >= _LIMIT or iz >= _LIMIT:
-                continue
-            c = _find(_key(ix, iy, iz), table, cell_keys, shift)
+            c = _around(cx, cy, cz, j, table, cell_keys, shift)
             if c < 0:
                 continue
             for p in range(starts[c], starts[c + 1]):
@@ -199,10 +204,7 @@ def _min_d2_kernel(
         if not ok:
             continue
         for j in range(27):
-            ix, iy, iz = cx + j // 9 - 1, cy + (j // 3) % 3 - 1, cz + j % 3 - 1
-            if ix < 0 or iy < 0 or iz < 0 or ix >= _LIMIT or iy >= _LIMIT or iz >= _LIMIT:
-                continue
-            c = _find(_key(ix, iy, iz), table, cell_keys, shift)
+            c = _around(cx, cy, cz, j, table, cell_keys, shift)
             if c < 0:
                 continue
             for p in range(starts[c], starts[c + 1]):

@@ -15,9 +15,31 @@ from .knn import gaussian_window
 
 
 @numba.njit(cache=True, nogil=True)
+def _pixel_classes(probs: np.ndarray, n_classes: int) -> np.ndarray:  # pragma: no cover - compiled
+    """(H, W) class of every pixel: argmax over the probabilities (first maximum; a NaN wins, as in torch),
+    clamped to the vote's classes. Once per pixel, not once per point and window entry (25 times as many)."""
+    C, H, W = probs.shape
+    out = np.empty((H, W), dtype=np.int64)
+    for rr in range(H):
+        for cc in range(W):
+            best = probs[0, rr, cc]
+            cl = 0
+            if not np.isnan(best):
+                for q in range(1, C):
+                    p = probs[q, rr, cc]
+                    if np.isnan(p):
+                        cl = q
+                        break
+                    if p > best:
+                        best, cl = p, q
+            out[rr, cc] = min(max(cl, 0), n_classes - 1)
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
 def _vote_kernel(
     rng: np.ndarray,
-    probs: np.ndarray,
+    pixel_cls: np.ndarray,
     point_range: np.ndarray,
     row: np.ndarray,
     col: np.ndarray,
@@ -29,7 +51,6 @@ def _vote_kernel(
     out: np.ndarray,
 ) -> None:  # pragma: no cover - compiled
     H, W = rng.shape
-    C = probs.shape[0]
     size = 2 * half + 1
     ss = size * size
     centre = ss // 2
@@ -38,6 +59,8 @@ def _vote_kernel(
     cls = np.empty(ss, dtype=np.int64)
     taken = np.empty(ss, dtype=np.bool_)
     counts = np.empty(n_classes, dtype=np.float32)
+    best_d = np.empty(k, dtype=np.float32)
+    best_j = np.empty(k, dtype=np.int64)
     for i in range(row.shape[0]):
         r0, c0 = row[i], col[i]
         if r0 < 0:
@@ -52,20 +75,13 @@ def _vote_kernel(
                     v = np.float32(np.inf)
                     cl = 0
                 else:
-                    cc = (c0 + b - half) % W
+                    cc = c0 + b - half  # columns wrap (360 degrees); |b - half| < W, so no division is needed
+                    if cc < 0:
+                        cc += W
+                    elif cc >= W:
+                        cc -= W
                     v = rng[rr, cc]
-                    # the pixel's class: argmax over the probabilities (first maximum; a NaN wins, as in torch)
-                    best = probs[0, rr, cc]
-                    cl = 0
-                    if not np.isnan(best):
-                        for q in range(1, C):
-                            p = probs[q, rr, cc]
-                            if np.isnan(p):
-                                cl = q
-                                break
-                            if p > best:
-                                best, cl = p, q
-                    cl = min(max(cl, 0), n_classes - 1)
+                    cl = pixel_cls[rr, cc]
                 if j == centre:
                     v = pr
                 dist[j] = np.float32(abs(np.float32(v - pr))) * weight[j]
@@ -73,15 +89,34 @@ def _vote_kernel(
                 taken[j] = False
         for q in range(n_classes):
             counts[q] = 0.0
-        for _ in range(k):  # k smallest, ties to the lower window index (as k argmin passes)
-            m = -1
-            mv = np.float32(np.inf)
+        if np.isfinite(pr):
+            # the k smallest by (distance, window index), kept sorted while the window is read in index order:
+            # the same set as k argmin passes (no distance is NaN when the point's range is finite)
+            n = 0
             for j in range(ss):
-                if not taken[j] and (m < 0 or dist[j] < mv):
-                    m, mv = j, dist[j]
-            taken[m] = True
-            if np.isfinite(mv) and (cutoff <= 0 or mv <= cut):
-                counts[cls[m]] += 1.0
+                d = dist[j]
+                if n == k and not d < best_d[k - 1]:
+                    continue
+                p = n if n < k else k - 1
+                while p > 0 and d < best_d[p - 1]:
+                    best_d[p], best_j[p] = best_d[p - 1], best_j[p - 1]
+                    p -= 1
+                best_d[p], best_j[p] = d, j
+                if n < k:
+                    n += 1
+            for q in range(k):
+                if np.isfinite(best_d[q]) and (cutoff <= 0 or best_d[q] <= cut):
+                    counts[cls[best_j[q]]] += 1.0
+        else:
+            for _ in range(k):  # k smallest, ties to the lower window index (as k argmin passes)
+                m = -1
+                mv = np.float32(np.inf)
+                for j in range(ss):
+                    if not taken[j] and (m < 0 or dist[j] < mv):
+                        m, mv = j, dist[j]
+                taken[m] = True
+                if np.isfinite(mv) and (cutoff <= 0 or mv <= cut):
+                    counts[cls[m]] += 1.0
         best_c, best_n = 1, counts[1]
         for q in range(2, n_classes):
             if counts[q] > best_n:
@@ -126,5 +161,8 @@ def knn_vote_compiled(
     rng = np.ascontiguousarray(np.where(rng > 0, rng, np.float32(np.inf)), dtype=np.float32)
     weight = (1.0 - gaussian_window(size, sigma)).to(torch.float32).numpy()
     out = np.empty(row.shape[0], dtype=np.int64)
-    _vote_kernel(rng, probs, point_range, row, col, weight, int(k), size // 2, float(cutoff), int(n_classes), out)
+    if size // 2 >= W:  # the kernel wraps a column once
+        raise ValueError(f"window size {size} is wider than the {W}-column image")
+    pixel_cls = _pixel_classes(probs, int(n_classes))
+    _vote_kernel(rng, pixel_cls, point_range, row, col, weight, int(k), size // 2, float(cutoff), int(n_classes), out)
     return out
