@@ -21,6 +21,7 @@ from sgmos_tools.geometry import transform_points
 from sgmos_tools.labels import is_moving_raw
 from sgmos_tools.mapping.cloud_io import read_cloud
 from sgmos_tools.mapping.metrics import BENCHMARK_RADIUS, MapScorer
+from sgmos_tools.mapping.neighbours import point_bounds
 from sgmos_tools.mapping.range_window import range_window_mask
 from sgmos_tools.store import SequenceStore, open_store
 
@@ -98,7 +99,11 @@ def evaluate_map(
                 scorer.add_static(static)
                 bar.advance()
     scores = scorer.result()
-    extent = (map_xyz.max(axis=0) - map_xyz.min(axis=0)).round(3).tolist() if map_xyz.shape[0] else [0, 0, 0]
+    if map_xyz.shape[0]:  # finite: the scorer's index refuses anything else
+        lo_xyz, hi_xyz = point_bounds(map_xyz)
+        extent = (hi_xyz - lo_xyz).round(3).tolist()
+    else:
+        extent = [0, 0, 0]
     return {
         "map": str(map_path),
         "gt_store": str(store.root),

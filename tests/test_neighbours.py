@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from sgmos_tools.mapping.neighbours import RadiusIndex
 
@@ -76,3 +77,21 @@ def test_nearest_query_and_min_squared_distance_equal_brute_force() -> None:
     for part in np.array_split(q, 3):  # scan by scan, as evaluate-map's second pass does
         RadiusIndex(ref, radius, dilated=True).min_squared_distance(part, out)
     np.testing.assert_array_equal(out, want_d2)
+
+
+def test_point_bounds_equal_numpy_min_and_max_in_the_input_dtype() -> None:
+    from sgmos_tools.mapping.neighbours import point_bounds
+
+    rng = np.random.default_rng(5)
+    for dtype in (np.float32, np.float64):
+        pts = (rng.normal(size=(20_001, 3)) * [50.0, 30.0, 3.0]).astype(dtype)
+        pts[7] = [-1e4, 2e4, -3.5]  # extremes anywhere, including a row that is both a min and a max
+        lo, hi = point_bounds(pts)
+        assert lo.dtype == dtype and hi.dtype == dtype
+        np.testing.assert_array_equal(lo, np.min(pts, axis=0))
+        np.testing.assert_array_equal(hi, np.max(pts, axis=0))
+    one = np.array([[1.0, -2.0, 3.0]])
+    np.testing.assert_array_equal(point_bounds(one)[0], one[0])
+    np.testing.assert_array_equal(point_bounds(one)[1], one[0])
+    with pytest.raises(ValueError):
+        point_bounds(np.zeros((0, 3)))

@@ -71,6 +71,30 @@ def _around(
 
 
 @numba.njit(cache=True, nogil=True)
+def _bounds_kernel(pts: np.ndarray) -> tuple:  # pragma: no cover - compiled
+    lo = pts[0].copy()
+    hi = pts[0].copy()
+    for i in range(1, pts.shape[0]):
+        for d in range(pts.shape[1]):
+            v = pts[i, d]
+            if v < lo[d]:
+                lo[d] = v
+            elif v > hi[d]:
+                hi[d] = v
+    return lo, hi
+
+
+def point_bounds(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(min, max) per column of finite (N, D) points, N >= 1, in their dtype: the same values as
+    ``points.min(axis=0)`` / ``points.max(axis=0)`` in one pass (numpy's axis-0 reduction of a 10 M x 3 map
+    took about a quarter of a second each, a fifth of evaluate-map)."""
+    pts = np.ascontiguousarray(points)
+    if pts.ndim != 2 or pts.shape[0] == 0:
+        raise ValueError(f"point_bounds needs (N >= 1, D) points, got {pts.shape}")
+    return _bounds_kernel(pts)
+
+
+@numba.njit(cache=True, nogil=True)
 def _build(pts: np.ndarray, origin: np.ndarray, radius: float, table: np.ndarray, shift: np.uint64) -> tuple:
     """Hash every point's cell: (cell keys, cell starts, points grouped by cell, their input indices)."""
     n = pts.shape[0]
@@ -229,8 +253,9 @@ class RadiusIndex:
         self._dilated, self._dilated_keys, self._dshift = np.zeros(0, np.int32), np.zeros(0, np.int64), np.uint64(0)
         if self.size == 0:
             return
-        self._origin = pts.min(axis=0) - 2.0 * self.radius  # every reference cell index >= 1
-        if float(((pts.max(axis=0) - self._origin) / self.radius).max()) >= _LIMIT - 1:
+        lo, hi = point_bounds(pts)
+        self._origin = lo - 2.0 * self.radius  # every reference cell index >= 1
+        if float(((hi - self._origin) / self.radius).max()) >= _LIMIT - 1:
             raise InputError(None, f"points span more than {(_LIMIT - 2) * self.radius:.0f} m for radius {self.radius}")
         self._table, self._shift = _empty_table(self.size)
         self._keys, self._starts, self._ref, self._order = _build(
