@@ -9,7 +9,7 @@ from collections.abc import Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -26,6 +26,16 @@ from sgmos_tools.store import ScanRecord, SequenceStore, StoreWriter
 
 from .executor import Executor, SerialExecutor, Task
 from .progress import NullProgress, Progress
+
+
+class _Planned(NamedTuple):
+    """One scan as a deskew plan hands it to projection: the twist to deskew it by (None: leave it), whether into
+    its last firing's frame (KISS-ICP poses) rather than its first, and its checks when the plan already ran them."""
+
+    scan: Scan
+    twist: np.ndarray | None = None
+    to_end: bool = False
+    checked: tuple[Scan, ScanCheck, str | None] | None = None
 
 
 @dataclass
@@ -63,12 +73,15 @@ class _Stats:
         return {"means": mean.round(4).tolist(), "stds": std.round(4).tolist(), "pixels": int(self.n)}
 
 
-def _checked(scan: Scan, sensor: Sensor) -> tuple[Scan, ScanCheck, str | None]:
+def _checked(scan: Scan, sensor: Sensor, path: Path | None = None) -> tuple[Scan, ScanCheck, str | None]:
     """The scan without its degenerate points (scan_checks) and with usable point times or none (point_times).
 
     The returned scan's ``point_times`` are relative to its stamp as the source gave them (repaired ones from
     the first firing, shifted back when that offset is plausible); the problem found in the times, if any.
     """
+    n = scan.points.shape[0]
+    if scan.labels is not None and scan.labels.shape[0] != n:
+        raise InputError(path, f"scan {scan.name}: {scan.labels.shape[0]} labels for {n} points")
     check = check_scan(scan.points, sensor)
     pts, labels, times = scan.points, scan.labels, scan.point_times
     ring = scan.ring if scan.ring is not None and np.shape(scan.ring) == (pts.shape[0],) else None
@@ -203,14 +216,10 @@ def preprocess_source(
     deskewed: list[str] = []  # names of the deskewed scans (appended from worker threads)
     ring_misfits: list[str] = []  # scans whose ring numbering did not fit the beams (rows from the nearest beam)
 
-    def project_and_write(item: tuple[Scan, Any]) -> tuple[Scan, np.ndarray, bool, ScanCheck, str | None]:
+    def project_and_write(item: _Planned) -> tuple[Scan, np.ndarray, bool, ScanCheck, str | None]:
         """Check, deskew, project and store one scan (runs on a worker thread; the numba kernel releases the GIL)."""
-        scan, motion = item
-        twist, to_end = motion if isinstance(motion, tuple) else (motion, False)
-        n = scan.points.shape[0]
-        if scan.labels is not None and scan.labels.shape[0] != n:
-            raise InputError(source.path, f"scan {scan.name}: {scan.labels.shape[0]} labels for {n} points")
-        scan, check, time_problem = _checked(scan, sensor)
+        twist, to_end = item.twist, item.to_end
+        scan, check, time_problem = item.checked or _checked(item.scan, sensor, source.path)
         if writer.is_done(scan.name):
             return scan, writer.range_image(scan.name), True, check, time_problem
         points, raw = scan.points, None
@@ -244,7 +253,7 @@ def preprocess_source(
         # scans are read on this thread and projected ahead on the pool, a bounded number at a time; odometry and
         # the records consume them in order
         if kiss_deskew and odom is not None:
-            items = _kiss_deskew_plan(iter(source), sensor, odom)
+            items = _kiss_deskew_plan(iter(source), sensor, odom, source.path)
         else:
             items = _deskew_plan(iter(source), deskew_poses)
         for scan, image, done, check, time_problem in _ordered(pool, project_and_write, items, depth=2 * threads):
@@ -322,7 +331,7 @@ def preprocess_source(
     )
 
 
-def _deskew_plan(scans: Iterator[Scan], poses: np.ndarray | None) -> Iterator[tuple[Scan, np.ndarray | None]]:
+def _deskew_plan(scans: Iterator[Scan], poses: np.ndarray | None) -> Iterator[_Planned]:
     """Each scan with the twist to deskew it by (None: leave it), from the poses known before projection.
 
     Scan k moves as from pose k-1 to pose k over their stamps' interval (constant velocity, as KISS-ICP assumes);
@@ -341,39 +350,37 @@ def _deskew_plan(scans: Iterator[Scan], poses: np.ndarray | None) -> Iterator[tu
                 span = float(np.nanmax(t) - np.nanmin(t))
                 twist = twist_between(poses[0], poses[1], span) if span > 1e-4 else None
         prev = scan
-        yield scan, twist
+        yield _Planned(scan, twist)
 
 
-def _kiss_deskew_plan(
-    scans: Iterator[Scan], sensor: Sensor, odom: Any
-) -> Iterator[tuple[Scan, tuple[np.ndarray | None, bool]]]:
+def _kiss_deskew_plan(scans: Iterator[Scan], sensor: Sensor, odom: Any, path: Path) -> Iterator[_Planned]:
     """Each scan registered with KISS-ICP first, then with the twist of its estimated motion (None: leave it).
 
     KISS-ICP's constant-velocity model: scan k moves as from pose k-1 to pose k over their stamps' interval; its
     poses are the sensor frame of a scan's last firing (kiss-icp deskews to the end of the scan), so the scan is
     deskewed into that frame. Scan 0 waits for scan 1 and takes its motion. Scans without times are left as
-    they are (KISS-ICP registers them undeskewed too).
+    they are (KISS-ICP registers them undeskewed too). Each scan is checked once, here, for both.
     """
     from sgmos_tools.geometry.deskew import twist_between
 
-    held: Scan | None = None  # scan 0, until scan 1's pose gives it a motion
+    held: tuple[Scan, ScanCheck, str | None] | None = None  # scan 0, until scan 1's pose gives it a motion
     prev: Scan | None = None
     for k, scan in enumerate(scans):
-        checked, _check, _problem = _checked(scan, sensor)
-        odom.register(checked.points, checked.point_times)
+        checked = _checked(scan, sensor, path)
+        odom.register(checked[0].points, checked[0].point_times)
         twist = None
         if k > 0 and prev is not None and scan.stamp > prev.stamp:
             twist = twist_between(odom.poses[k - 1], odom.poses[k], scan.stamp - prev.stamp)
         if held is not None:
-            yield held, (twist if held.point_times is not None else None, True)
+            yield _Planned(held[0], twist if held[0].point_times is not None else None, True, held)
             held = None
         prev = scan
         if k == 0:
-            held = scan
+            held = checked
             continue
-        yield scan, (twist if checked.point_times is not None else None, True)
+        yield _Planned(checked[0], twist if checked[0].point_times is not None else None, True, checked)
     if held is not None:
-        yield held, (None, True)
+        yield _Planned(held[0], None, True, held)
 
 
 def _ordered(pool: ThreadPoolExecutor, fn: Any, items: Iterator[Any], depth: int) -> Iterator[Any]:
