@@ -205,3 +205,36 @@ def test_compiled_normals_equal_the_numpy_form():
         assert np.isfinite(ref).all(axis=-1).mean() > 0.5  # most pixels have a normal
         np.testing.assert_array_equal(np.isnan(fast), np.isnan(ref))
         np.testing.assert_allclose(fast, ref, rtol=0, atol=2e-7)
+
+
+def test_fused_counts_take_the_reference_pixel_on_pixel_edges():
+    """Points exactly on pixel edges (of the extended field the test projects with) against a checkerboard of
+    HIT / FREE / empty pixels and a one-pixel window: a pixel off by one changes the state, so the fused kernel's
+    vectorised angles (left to libm within GUARD of an edge) must give exactly the per-pair libm counts."""
+    from sgmos_tools.detect.visibility import count_states, extended_fov
+
+    up, down, h_ext = extended_fov(SENSOR)
+    cols = np.arange(0, SENSOR.W, 7)
+    rows = np.arange(2, h_ext - 1, 3)
+    c, v = np.meshgrid(cols.astype(np.float64), rows.astype(np.float64))
+    yaw = np.pi * (1.0 - 2.0 * c.ravel() / SENSOR.W)
+    pitch = down + (1.0 - v.ravel() / h_ext) * (up - down)
+    r = 12.0
+    xyz = np.stack([r * np.cos(pitch) * np.cos(yaw), r * np.cos(pitch) * np.sin(yaw), r * np.sin(pitch)], axis=1)
+    # the continuous coordinates before the floor: most points sit within 1e-9 px of an edge
+    u_cont = 0.5 * (1.0 - np.arctan2(xyz[:, 1], xyz[:, 0]) / np.pi) * SENSOR.W
+    assert np.mean(np.abs(u_cont - np.round(u_cont)) < 1e-9) > 0.5
+    normals = (-xyz / np.linalg.norm(xyz, axis=1, keepdims=True)).astype(np.float32)
+    active = np.ones(len(xyz), dtype=bool)
+    rr, cc = np.meshgrid(np.arange(SENSOR.H), np.arange(SENSOR.W), indexing="ij")
+    checker = np.where((rr + cc) % 3 == 0, 12.0, np.where((rr + cc) % 3 == 1, 40.0, -1.0)).astype(np.float32)
+    Ts = np.stack([np.eye(4), np.eye(4)])
+    Ts[1, :3, 3] = [0.0, 0.0, 1e-13]  # a translation too small to move a point off its edge by a GUARD
+    images = np.stack([checker, np.roll(checker, 1, axis=1)])
+    kw = dict(half_rows=0, half_cols=0, tau0=P.tau0, tau_rel=P.tau_rel, beam_scale=P.beam_scale,
+              max_incidence=P.max_incidence, default_incidence=P.default_incidence, ego_range=P.ego_range)  # fmt: skip
+    n_free, n_hit = count_states(xyz, normals, active, Ts, images, np.array([1, 1]), 1, SENSOR, **kw)
+    states = np.stack([classify(xyz, normals, active, Ts[k], images[k], SENSOR, **kw) for k in range(2)])
+    np.testing.assert_array_equal(n_free[0], (states == FREE).sum(0))
+    np.testing.assert_array_equal(n_hit[0], (states == HIT).sum(0))
+    assert (states == FREE).any() and (states == HIT).any() and (states == NONE).any()

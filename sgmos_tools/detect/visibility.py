@@ -14,10 +14,12 @@ import numba
 import numpy as np
 
 from ..native_guards import native_array
+from ..projection.numba_fast import GUARD, fast_uv
 from ..projection.spherical import make_spherical_pixel, scalar_ops
 from ..sensors import Sensor
 
 NONE, FREE, HIT = 0, 1, 2
+_NEAR_EDGE = -2  # row marker of a point the vectorised pass leaves to libm
 
 # The projection's one formula, compiled for scalars exactly as the projection's numba backend does.
 _ops = tuple(numba.njit(cache=True)(f) if isinstance(f, types.FunctionType) else f for f in scalar_ops())
@@ -32,6 +34,123 @@ def extended_fov(sensor: Sensor) -> tuple[float, float, int]:
     """
     d = sensor.fov_rad / sensor.H
     return sensor.fov_up_rad + d, sensor.fov_down_rad - d, sensor.H + 2
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _rigid(T: np.ndarray) -> tuple[float, ...]:  # pragma: no cover - compiled
+    """The top three rows of a 4 x 4 pose as 12 scalars (loop-invariant values LLVM can keep in registers)."""
+    return (T[0, 0], T[0, 1], T[0, 2], T[0, 3], T[1, 0], T[1, 1], T[1, 2], T[1, 3], T[2, 0], T[2, 1], T[2, 2],
+            T[2, 3])  # fmt: skip
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _to_query(x: float, y: float, z: float, m: tuple[float, ...]) -> tuple[float, float, float]:  # pragma: no cover
+    """A target-frame point in the query frame (m: `_rigid` of query <- target); one expression for all paths."""
+    return (m[0] * x + m[1] * y + m[2] * z + m[3], m[4] * x + m[5] * y + m[6] * z + m[7],
+            m[8] * x + m[9] * y + m[10] * z + m[11])  # fmt: skip
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _tau(
+    x: float,
+    y: float,
+    z: float,
+    nx: float,
+    ny: float,
+    nz: float,
+    ox: float,
+    oy: float,
+    oz: float,
+    r: float,
+    tau0: float,
+    tau_rel: float,
+    beam: float,
+    max_tan: float,
+    default_tan: float,
+) -> tuple[float, bool]:  # pragma: no cover - compiled
+    """(tau, grazing) of a target point at query range r: the noise band grows with range and with the incidence
+    of the query ray on the point's surface (normal n; NaN: none estimated); branch-free, so it vectorises."""
+    c = min(abs(nx * (x - ox) + ny * (y - oy) + nz * (z - oz)) / r, 1.0)
+    tan_inc = math.sqrt(max(1.0 - c * c, 0.0)) / max(c, 1e-6)
+    tan_inc = default_tan if math.isnan(nx) else tan_inc
+    return tau0 + tau_rel * r + r * beam * min(tan_inc, max_tan), tan_inc > max_tan
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _is_hit(rq: float, r: float, tau: float, ego: float) -> bool:  # pragma: no cover - compiled
+    """A query return rq answers HIT for a point at range r: a real return (not empty, not the ego vehicle's)
+    within tau of it."""
+    return (rq >= ego) & (abs(rq - r) <= tau)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _state_at(
+    x: float,
+    y: float,
+    z: float,
+    ox: float,
+    oy: float,
+    oz: float,
+    r: float,
+    row: int,
+    col: int,
+    tau: float,
+    grazing: bool,
+    ranges: np.ndarray,
+    half_rows: int,
+    half_cols: int,
+    ego: float,
+    min_cos_view: float,
+    lateral_margin: float,
+) -> int:  # pragma: no cover - compiled
+    """NONE / FREE / HIT of one target point (target frame) whose query range r falls on pixel (row, col) of the
+    query ranges, inside the image and beyond the ego range, with its `_tau`; o: the query origin in the target
+    frame. The one definition of the test, shared by both kernels below."""
+    H, W = ranges.shape
+    # the centre pixel first: most static points hit there, and any hit decides
+    if _is_hit(ranges[row, col], r, tau, ego):
+        return 2
+    invalid = False
+    mn = np.inf
+    for dr in range(-half_rows, half_rows + 1):
+        rr = row + dr
+        if rr < 0 or rr >= H:
+            invalid = True
+            continue
+        for dc in range(-half_cols, half_cols + 1):
+            cc = col + dc  # columns wrap (360 degrees); |dc| < W, so no division is needed
+            if cc < 0:
+                cc += W
+            elif cc >= W:
+                cc -= W
+            rq = ranges[rr, cc]
+            if rq < ego:  # no return (-1) or an ego return: no evidence from this pixel
+                invalid = True
+                continue
+            if _is_hit(rq, r, tau, ego):
+                return 2
+            mn = min(mn, rq)
+    # seen from a direction turned far from the target's, a surface point of a small object (a pole) sits on its
+    # silhouette and the query ray passes just beside it: a return within tau of r up to lateral_margin metres
+    # aside then counts as HIT (issue 10); views from nearly the same direction keep the plain window
+    if lateral_margin > 0.0:
+        rt = math.sqrt(x * x + y * y + z * z)
+        cos_view = (x * (x - ox) + y * (y - oy) + z * (z - oz)) / max(rt * r, 1e-12)
+        if cos_view < min_cos_view:
+            wide = min(math.ceil(math.atan2(lateral_margin, r) * W / (2.0 * math.pi)), W // 8)
+            for dc in range(-wide, wide + 1):
+                cc = col + dc  # |dc| <= W // 8: one wrap at most
+                if cc < 0:
+                    cc += W
+                elif cc >= W:
+                    cc -= W
+                for dr in range(-half_rows, half_rows + 1):
+                    rr = row + dr
+                    if 0 <= rr < H and _is_hit(ranges[rr, cc], r, tau, ego):
+                        return 2
+    if not invalid and not grazing and mn > r + tau:
+        return 1
+    return 0
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -61,66 +180,18 @@ def _point_state(
     min_cos_view: float,
     lateral_margin: float,
 ) -> int:  # pragma: no cover - compiled
-    """NONE / FREE / HIT of one target point (target frame) against query ranges; T: query <- target, o: the
-    query origin in the target frame. The one definition of the test, shared by both kernels below."""
+    """`_state_at` of one target point, projected into the query image with libm's angles (the reference
+    path); T: query <- target."""
     H, W = ranges.shape
-    qx = T[0, 0] * x + T[0, 1] * y + T[0, 2] * z + T[0, 3]
-    qy = T[1, 0] * x + T[1, 1] * y + T[1, 2] * z + T[1, 3]
-    qz = T[2, 0] * x + T[2, 1] * y + T[2, 2] * z + T[2, 3]
+    qx, qy, qz = _to_query(x, y, z, _rigid(T))
     r, v, u, valid = _pixel(qx, qy, qz, fov_up_ext, fov_down_ext, H + 2, W, 0.0, max_range)
     row = int(v) - 1
     col = int(u)
     if not valid or r < ego or row < 0 or row >= H:
         return 0
-    # incidence of the query ray on the target's surface
-    tan_inc = default_tan
-    if not math.isnan(nx):
-        c = abs(nx * (x - ox) + ny * (y - oy) + nz * (z - oz)) / r
-        c = min(c, 1.0)
-        tan_inc = math.sqrt(max(1.0 - c * c, 0.0)) / max(c, 1e-6)
-    grazing = tan_inc > max_tan
-    tau = tau0 + tau_rel * r + r * beam * min(tan_inc, max_tan)
-    # the centre pixel first: most static points hit there, and any hit decides
-    rq = ranges[row, col]
-    if rq >= ego and abs(rq - r) <= tau:
-        return 2
-    invalid = False
-    mn = np.inf
-    for dr in range(-half_rows, half_rows + 1):
-        rr = row + dr
-        if rr < 0 or rr >= H:
-            invalid = True
-            continue
-        for dc in range(-half_cols, half_cols + 1):
-            cc = col + dc  # columns wrap (360 degrees); |dc| < W, so no division is needed
-            if cc < 0:
-                cc += W
-            elif cc >= W:
-                cc -= W
-            rq = ranges[rr, cc]
-            if rq < ego:  # no return (-1) or an ego return: no evidence from this pixel
-                invalid = True
-                continue
-            if abs(rq - r) <= tau:
-                return 2
-            mn = min(mn, rq)
-    # seen from a direction turned far from the target's, a surface point of a small object (a pole) sits on its
-    # silhouette and the query ray passes just beside it: a return within tau of r up to lateral_margin metres
-    # aside then counts as HIT (issue 10); views from nearly the same direction keep the plain window
-    if lateral_margin > 0.0:
-        rt = math.sqrt(x * x + y * y + z * z)
-        cos_view = (x * (x - ox) + y * (y - oy) + z * (z - oz)) / max(rt * r, 1e-12)
-        if cos_view < min_cos_view:
-            wide = min(math.ceil(math.atan2(lateral_margin, r) * W / (2.0 * math.pi)), W // 8)
-            for dc in range(-wide, wide + 1):
-                cc = (col + dc) % W
-                for dr in range(-half_rows, half_rows + 1):
-                    rr = row + dr
-                    if 0 <= rr < H and ranges[rr, cc] >= ego and abs(ranges[rr, cc] - r) <= tau:
-                        return 2
-    if not invalid and not grazing and mn > r + tau:
-        return 1
-    return 0
+    tau, grazing = _tau(x, y, z, nx, ny, nz, ox, oy, oz, r, tau0, tau_rel, beam, max_tan, default_tan)
+    return _state_at(x, y, z, ox, oy, oz, r, row, col, tau, grazing, ranges, half_rows, half_cols, ego,
+                     min_cos_view, lateral_margin)  # fmt: skip
 
 
 @numba.njit(cache=True, nogil=True)
@@ -165,7 +236,7 @@ def visibility_kernel(
                                   lateral_margin)  # fmt: skip
 
 
-@numba.njit(cache=True, nogil=True, parallel=True)
+@numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
 def visibility_counts_kernel(
     xyz: np.ndarray,
     normals: np.ndarray,
@@ -196,36 +267,92 @@ def visibility_counts_kernel(
     """
     K = Ts.shape[0]
     B = n_free.shape[0]
+    H, W = ranges.shape[1], ranges.shape[2]
     origins = np.empty((K, 3))
     for k in range(K):
         ox, oy, oz = _origin(Ts[k])
         origins[k, 0], origins[k, 1], origins[k, 2] = ox, oy, oz
     N = xyz.shape[0]
+    # flat views and slices indexed from 0: a constant stride and a provably non-negative index (no wraparound
+    # select) let LLVM vectorise pass 1 below
+    flat = xyz.reshape(-1)
+    flat_n = normals.reshape(-1)
     block = 2048  # points per parallel block: one query image at a time stays in cache for the block
     for blk in numba.prange((N + block - 1) // block):
         lo = blk * block
         hi = min(lo + block, N)
-        for i in range(lo, hi):
-            for b in range(B):
-                n_free[b, i] = 0
-                n_hit[b, i] = 0
+        n = hi - lo
+        rng = np.empty(n)
+        rows = np.empty(n, dtype=np.int32)
+        cols = np.empty(n, dtype=np.int32)
+        taus = np.empty(n)
+        grazing = np.empty(n, dtype=np.bool_)
+        todo = np.empty(n, dtype=np.int8)
+        hits = np.empty(n, dtype=np.int16)
+        sub = flat[3 * lo : 3 * hi]
+        sub_n = flat_n[3 * lo : 3 * hi]
+        act = active[lo:hi]
+        for b in range(B):
+            n_free[b, lo:hi] = 0
+            n_hit[b, lo:hi] = 0
         for k in range(K):
-            T = Ts[k]
+            m = _rigid(Ts[k])
             img = ranges[k]
             ox, oy, oz = origins[k, 0], origins[k, 1], origins[k, 2]
-            nb = band_of[k]
-            for i in range(lo, hi):
-                if not active[i]:
+            # pass 1, vectorised: each point's query range, pixel (branch-free angles) and tau; a point within
+            # GUARD pixels of a pixel edge is left to libm (todo 2), so every pixel is the reference's
+            # (numba_fast.py); todo 1: inside the image, to test
+            for j in range(n):
+                x, y, z = sub[3 * j], sub[3 * j + 1], sub[3 * j + 2]
+                qx, qy, qz = _to_query(x, y, z, m)
+                r, v, u, valid = fast_uv(qx, qy, qz, fov_up_ext, fov_down_ext, H + 2, W, 0.0, max_range)
+                fv = math.floor(v)
+                fu = math.floor(u)
+                near = (v - fv < GUARD) | (fv + 1.0 - v < GUARD) | (u - fu < GUARD) | (fu + 1.0 - u < GUARD)
+                rr = np.int32(min(max(fv, 0.0), H + 1.0)) - np.int32(1)  # the extended field's rows 0, H+1: out
+                tau, graze = _tau(x, y, z, np.float64(sub_n[3 * j]), np.float64(sub_n[3 * j + 1]),
+                                  np.float64(sub_n[3 * j + 2]), ox, oy, oz, max(r, 1e-12), tau0, tau_rel, beam,
+                                  max_tan, default_tan)  # fmt: skip
+                seen = valid & act[j]
+                inside = seen & ~near & (r >= ego) & (rr >= 0) & (rr < H)
+                rng[j] = r
+                rows[j] = min(max(rr, 0), H - 1)
+                cols[j] = np.int32(min(max(fu, 0.0), W - 1.0))
+                taus[j] = tau
+                grazing[j] = graze
+                todo[j] = np.int8(2) if seen & near else (np.int8(1) if inside else np.int8(0))
+            # the centre pixel decides most points: HIT (counted here) or on to pass 2
+            for j in range(n):
+                hit = (todo[j] == 1) & _is_hit(img[rows[j], cols[j]], rng[j], taus[j], ego)
+                hits[j] = np.int16(hit)
+                todo[j] = np.int8(0) if hit else todo[j]
+            for b in range(band_of[k]):
+                nh = n_hit[b, lo:hi]
+                for j in range(n):
+                    nh[j] += hits[j]
+            # pass 2: the rest of the test for the points the centre did not decide
+            for j in range(n):
+                if todo[j] == 0:
                     continue
-                st = _point_state(xyz[i, 0], xyz[i, 1], xyz[i, 2], normals[i, 0], normals[i, 1], normals[i, 2],
-                                  T, ox, oy, oz, img, fov_up_ext, fov_down_ext, max_range, half_rows, half_cols,
-                                  tau0, tau_rel, beam, max_tan, default_tan, ego, min_cos_view,
-                                  lateral_margin)  # fmt: skip
+                i = lo + j
+                x, y, z = xyz[i, 0], xyz[i, 1], xyz[i, 2]
+                r = rng[j]
+                row = rows[j]
+                col = cols[j]
+                if todo[j] == 2:
+                    qx, qy, qz = _to_query(x, y, z, m)
+                    r, v, u, valid = _pixel(qx, qy, qz, fov_up_ext, fov_down_ext, H + 2, W, 0.0, max_range)
+                    row = int(v) - 1
+                    col = int(u)
+                    if not valid or r < ego or row < 0 or row >= H:
+                        continue
+                st = _state_at(x, y, z, ox, oy, oz, r, row, col, taus[j], grazing[j], img, half_rows, half_cols,
+                               ego, min_cos_view, lateral_margin)  # fmt: skip
                 if st == 1:
-                    for b in range(nb):
+                    for b in range(band_of[k]):
                         n_free[b, i] += 1
                 elif st == 2:
-                    for b in range(nb):
+                    for b in range(band_of[k]):
                         n_hit[b, i] += 1
 
 
