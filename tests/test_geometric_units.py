@@ -238,3 +238,20 @@ def test_fused_counts_take_the_reference_pixel_on_pixel_edges():
     np.testing.assert_array_equal(n_free[0], (states == FREE).sum(0))
     np.testing.assert_array_equal(n_hit[0], (states == HIT).sum(0))
     assert (states == FREE).any() and (states == HIT).any() and (states == NONE).any()
+
+
+def test_pixel_order_equals_lexsort_with_ties():
+    """The refinement sample's order: by pixel, then range, then position, as np.lexsort (ties included)."""
+    from sgmos_tools.detect.sample import pixel_order
+    from sgmos_tools.errors import InputError
+
+    rng = np.random.default_rng(3)
+    n, H, W = 5000, 4, 16  # ~78 points a pixel, ranges from 5 values: many ties of both kinds
+    row, col = rng.integers(0, H, n), rng.integers(0, W, n)
+    r = rng.integers(0, 5, n).astype(np.float64)
+    np.testing.assert_array_equal(pixel_order(row, col, r, H, W), np.lexsort((r, col, row)))
+    assert pixel_order(row[:0], col[:0], r[:0], H, W).size == 0
+    with pytest.raises(InputError):
+        pixel_order(row, col + W, r, H, W)
+    with pytest.raises(InputError):
+        pixel_order(row, col, np.where(r > 3, np.nan, r), H, W)

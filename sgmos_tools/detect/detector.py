@@ -20,6 +20,7 @@ from .grow import grow_3d, grow_region
 from .normals import range_image_normals
 from .params import GeometricParams, neighbours
 from .refine import coarse_image, refine_pose
+from .sample import pixel_order
 from .visibility import FREE, HIT, classify, count_states
 
 
@@ -106,7 +107,7 @@ class GeometricDetector:
             r = np.linalg.norm(xyz, axis=1)
             idx = np.flatnonzero((row >= 0) & (r >= self.params.ego_range))
             # taken in pixel order (then range), not file order, so a shuffled scan refines to the same pose
-            idx = idx[np.lexsort((r[idx], col[idx], row[idx]))]
+            idx = idx[pixel_order(row[idx], col[idx], r[idx], self.store.sensor.H, self.store.sensor.W)]
             step = max(1, idx.size // max(self.params.refine_points, 1))
             hit = xyz[idx[::step]]
             self._samples[i] = hit
