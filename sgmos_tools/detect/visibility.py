@@ -14,7 +14,7 @@ import numba
 import numpy as np
 
 from ..native_guards import native_array
-from ..projection.numba_fast import GUARD, fast_uv
+from ..projection.numba_fast import fast_uv, floor_uv
 from ..projection.spherical import make_spherical_pixel, scalar_ops
 from ..sensors import Sensor
 
@@ -84,6 +84,16 @@ def _is_hit(rq: float, r: float, tau: float, ego: float) -> bool:  # pragma: no 
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
+def _any_hit(line: np.ndarray, c0: int, c1: int, r: float, tau: float, ego: float) -> bool:  # pragma: no cover
+    """Whether any return of line[c0:c1] is a `_is_hit` for range r: one branch-free pass, so it vectorises."""
+    found = False
+    run = line[c0:c1]  # indexed from 0: no wraparound select
+    for c in range(run.shape[0]):
+        found |= _is_hit(run[c], r, tau, ego)
+    return found
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
 def _state_at(
     x: float,
     y: float,
@@ -138,16 +148,14 @@ def _state_at(
         cos_view = (x * (x - ox) + y * (y - oy) + z * (z - oz)) / max(rt * r, 1e-12)
         if cos_view < min_cos_view:
             wide = min(math.ceil(math.atan2(lateral_margin, r) * W / (2.0 * math.pi)), W // 8)
-            for dc in range(-wide, wide + 1):
-                cc = col + dc  # |dc| <= W // 8: one wrap at most
-                if cc < 0:
-                    cc += W
-                elif cc >= W:
-                    cc -= W
-                for dr in range(-half_rows, half_rows + 1):
-                    rr = row + dr
-                    if 0 <= rr < H and _is_hit(ranges[rr, cc], r, tau, ego):
-                        return 2
+            # columns col-wide .. col+wide (wrapping once at most, wide <= W // 8) as up to two runs per row
+            lo, hi = col - wide, col + wide + 1
+            for rr in range(max(row - half_rows, 0), min(row + half_rows + 1, H)):
+                line = ranges[rr]
+                if _any_hit(line, max(lo, 0), min(hi, W), r, tau, ego) or (
+                    lo < 0 and _any_hit(line, lo + W, W, r, tau, ego)) or (
+                    hi > W and _any_hit(line, 0, hi - W, r, tau, ego)):  # fmt: skip
+                    return 2
     if not invalid and not grazing and mn > r + tau:
         return 1
     return 0
@@ -306,10 +314,8 @@ def visibility_counts_kernel(
                 x, y, z = sub[3 * j], sub[3 * j + 1], sub[3 * j + 2]
                 qx, qy, qz = _to_query(x, y, z, m)
                 r, v, u, valid = fast_uv(qx, qy, qz, fov_up_ext, fov_down_ext, H + 2, W, 0.0, max_range)
-                fv = math.floor(v)
-                fu = math.floor(u)
-                near = (v - fv < GUARD) | (fv + 1.0 - v < GUARD) | (u - fu < GUARD) | (fu + 1.0 - u < GUARD)
-                rr = np.int32(min(max(fv, 0.0), H + 1.0)) - np.int32(1)  # the extended field's rows 0, H+1: out
+                rr, cc, near = floor_uv(v, u, H + 2, W)
+                rr -= np.int32(1)  # the extended field's rows 0 and H+1 lie outside the image
                 tau, graze = _tau(x, y, z, np.float64(sub_n[3 * j]), np.float64(sub_n[3 * j + 1]),
                                   np.float64(sub_n[3 * j + 2]), ox, oy, oz, max(r, 1e-12), tau0, tau_rel, beam,
                                   max_tan, default_tan)  # fmt: skip
@@ -317,7 +323,7 @@ def visibility_counts_kernel(
                 inside = seen & ~near & (r >= ego) & (rr >= 0) & (rr < H)
                 rng[j] = r
                 rows[j] = min(max(rr, 0), H - 1)
-                cols[j] = np.int32(min(max(fu, 0.0), W - 1.0))
+                cols[j] = cc
                 taus[j] = tau
                 grazing[j] = graze
                 todo[j] = np.int8(2) if seen & near else (np.int8(1) if inside else np.int8(0))

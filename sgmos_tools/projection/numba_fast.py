@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 
 import numba
+import numpy as np
 
 from .spherical import make_spherical_pixel
 
@@ -122,3 +123,13 @@ def _where(cond: bool, a: float, b: float) -> float:  # pragma: no cover - compi
 
 # spherical.py's formula with the fast angles, and floor/clamp left to the caller: returns (r, v, u, valid)
 fast_uv = _jit(make_spherical_pixel(atan2_fast, asin_fast, math.sqrt, _identity, _clip, _finite, _where, _no_clip))
+
+
+@_jit
+def floor_uv(v: float, u: float, H: int, W: int) -> tuple[int, int, bool]:  # pragma: no cover - compiled
+    """(row, col, near) of `fast_uv`'s continuous (v, u): floored and clamped to an (H, W) image as the formula's
+    clip(floor(.)), and whether either lies within GUARD pixels of a pixel edge (then recompute it with libm)."""
+    fv = math.floor(v)
+    fu = math.floor(u)
+    near = (v - fv < GUARD) | (fv + 1.0 - v < GUARD) | (u - fu < GUARD) | (fu + 1.0 - u < GUARD)
+    return np.int32(min(max(fv, 0.0), H - 1.0)), np.int32(min(max(fu, 0.0), W - 1.0)), near

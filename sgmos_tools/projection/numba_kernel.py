@@ -8,13 +8,12 @@ to the later point), so the result never depends on threads.
 
 from __future__ import annotations
 
-import math
 import types
 
 import numba
 import numpy as np
 
-from .numba_fast import GUARD, fast_uv
+from .numba_fast import fast_uv, floor_uv
 from .spherical import make_spherical_pixel, scalar_ops
 
 # OpenMP first: an old TBB found beside numba is otherwise tried first, and warns, on every process start.
@@ -56,12 +55,7 @@ def _pixels_fast(
             min_range,
             max_range,
         )
-        fv = math.floor(v)
-        fu = math.floor(u)
-        near = (v - fv < GUARD) | (fv + 1.0 - v < GUARD) | (u - fu < GUARD) | (fu + 1.0 - u < GUARD)
-        # the formula's clip(floor(.)) to the image (spherical.py); tests hold it equal to the libm path
-        rr = np.int32(min(max(fv, 0.0), H - 1.0))
-        cc = np.int32(min(max(fu, 0.0), W - 1.0))
+        rr, cc, near = floor_uv(v, u, H, W)  # the formula's clip(floor(.)); tests hold it equal to libm's
         rng[i] = r
         row[i] = (np.int32(_NEAR_EDGE) if near else rr) if valid else np.int32(-1)
         col[i] = cc if valid else np.int32(-1)
