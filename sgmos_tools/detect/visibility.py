@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import types
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -24,6 +25,25 @@ _NEAR_EDGE = -2  # row marker of a point the vectorised pass leaves to libm
 # The projection's one formula, compiled for scalars exactly as the projection's numba backend does.
 _ops = tuple(numba.njit(cache=True)(f) if isinstance(f, types.FunctionType) else f for f in scalar_ops())
 _pixel = numba.njit(cache=True)(make_spherical_pixel(*_ops))
+
+
+class VisibilityTest(NamedTuple):
+    """The scalars of the test, derived once from the sensor and the parameters (`kernel_constants`); numba passes
+    them to the kernels as one value. Angles in radians, distances in metres."""
+
+    fov_up_ext: float  # `extended_fov`
+    fov_down_ext: float
+    max_range: float
+    half_rows: int  # half window
+    half_cols: int
+    tau0: float
+    tau_rel: float
+    beam: float  # angular pixel size times beam_scale
+    max_tan: float  # tan of max_incidence
+    default_tan: float  # tan of default_incidence
+    ego: float  # ego_range
+    min_cos_view: float  # cos of max_view_change
+    lateral_margin: float
 
 
 def extended_fov(sensor: Sensor) -> tuple[float, float, int]:
@@ -62,18 +82,14 @@ def _tau(
     oy: float,
     oz: float,
     r: float,
-    tau0: float,
-    tau_rel: float,
-    beam: float,
-    max_tan: float,
-    default_tan: float,
+    c: VisibilityTest,
 ) -> tuple[float, bool]:  # pragma: no cover - compiled
     """(tau, grazing) of a target point at query range r: the noise band grows with range and with the incidence
     of the query ray on the point's surface (normal n; NaN: none estimated); branch-free, so it vectorises."""
-    c = min(abs(nx * (x - ox) + ny * (y - oy) + nz * (z - oz)) / r, 1.0)
-    tan_inc = math.sqrt(max(1.0 - c * c, 0.0)) / max(c, 1e-6)
-    tan_inc = default_tan if math.isnan(nx) else tan_inc
-    return tau0 + tau_rel * r + r * beam * min(tan_inc, max_tan), tan_inc > max_tan
+    cos = min(abs(nx * (x - ox) + ny * (y - oy) + nz * (z - oz)) / r, 1.0)
+    tan_inc = math.sqrt(max(1.0 - cos * cos, 0.0)) / max(cos, 1e-6)
+    tan_inc = c.default_tan if math.isnan(nx) else tan_inc
+    return c.tau0 + c.tau_rel * r + r * c.beam * min(tan_inc, c.max_tan), tan_inc > c.max_tan
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -107,16 +123,13 @@ def _state_at(
     tau: float,
     grazing: bool,
     ranges: np.ndarray,
-    half_rows: int,
-    half_cols: int,
-    ego: float,
-    min_cos_view: float,
-    lateral_margin: float,
+    c: VisibilityTest,
 ) -> int:  # pragma: no cover - compiled
     """NONE / FREE / HIT of one target point (target frame) whose query range r falls on pixel (row, col) of the
     query ranges, inside the image and beyond the ego range, with its `_tau`; o: the query origin in the target
     frame. The one definition of the test, shared by both kernels below."""
     H, W = ranges.shape
+    half_rows, half_cols, ego, lateral_margin = c.half_rows, c.half_cols, c.ego, c.lateral_margin
     # the centre pixel first: most static points hit there, and any hit decides
     if _is_hit(ranges[row, col], r, tau, ego):
         return 2
@@ -146,7 +159,7 @@ def _state_at(
     if lateral_margin > 0.0:
         rt = math.sqrt(x * x + y * y + z * z)
         cos_view = (x * (x - ox) + y * (y - oy) + z * (z - oz)) / max(rt * r, 1e-12)
-        if cos_view < min_cos_view:
+        if cos_view < c.min_cos_view:
             wide = min(math.ceil(math.atan2(lateral_margin, r) * W / (2.0 * math.pi)), W // 8)
             # columns col-wide .. col+wide (wrapping once at most, wide <= W // 8) as up to two runs per row
             lo, hi = col - wide, col + wide + 1
@@ -174,32 +187,19 @@ def _point_state(
     oy: float,
     oz: float,
     ranges: np.ndarray,
-    fov_up_ext: float,
-    fov_down_ext: float,
-    max_range: float,
-    half_rows: int,
-    half_cols: int,
-    tau0: float,
-    tau_rel: float,
-    beam: float,
-    max_tan: float,
-    default_tan: float,
-    ego: float,
-    min_cos_view: float,
-    lateral_margin: float,
+    c: VisibilityTest,
 ) -> int:  # pragma: no cover - compiled
     """`_state_at` of one target point, projected into the query image with libm's angles (the reference
     path); T: query <- target."""
     H, W = ranges.shape
     qx, qy, qz = _to_query(x, y, z, _rigid(T))
-    r, v, u, valid = _pixel(qx, qy, qz, fov_up_ext, fov_down_ext, H + 2, W, 0.0, max_range)
+    r, v, u, valid = _pixel(qx, qy, qz, c.fov_up_ext, c.fov_down_ext, H + 2, W, 0.0, c.max_range)
     row = int(v) - 1
     col = int(u)
-    if not valid or r < ego or row < 0 or row >= H:
+    if not valid or r < c.ego or row < 0 or row >= H:
         return 0
-    tau, grazing = _tau(x, y, z, nx, ny, nz, ox, oy, oz, r, tau0, tau_rel, beam, max_tan, default_tan)
-    return _state_at(x, y, z, ox, oy, oz, r, row, col, tau, grazing, ranges, half_rows, half_cols, ego,
-                     min_cos_view, lateral_margin)  # fmt: skip
+    tau, grazing = _tau(x, y, z, nx, ny, nz, ox, oy, oz, r, c)
+    return _state_at(x, y, z, ox, oy, oz, r, row, col, tau, grazing, ranges, c)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -218,19 +218,7 @@ def visibility_kernel(
     active: np.ndarray,
     T: np.ndarray,
     ranges: np.ndarray,
-    fov_up_ext: float,
-    fov_down_ext: float,
-    max_range: float,
-    half_rows: int,
-    half_cols: int,
-    tau0: float,
-    tau_rel: float,
-    beam: float,
-    max_tan: float,
-    default_tan: float,
-    ego: float,
-    min_cos_view: float,
-    lateral_margin: float,
+    c: VisibilityTest,
     out: np.ndarray,
 ) -> None:  # pragma: no cover - compiled
     """Classify every active point (xyz, target frame) against query ranges (H, W); T: query <- target."""
@@ -239,9 +227,7 @@ def visibility_kernel(
         out[i] = 0
         if active[i]:
             out[i] = _point_state(xyz[i, 0], xyz[i, 1], xyz[i, 2], normals[i, 0], normals[i, 1], normals[i, 2], T,
-                                  ox, oy, oz, ranges, fov_up_ext, fov_down_ext, max_range, half_rows, half_cols,
-                                  tau0, tau_rel, beam, max_tan, default_tan, ego, min_cos_view,
-                                  lateral_margin)  # fmt: skip
+                                  ox, oy, oz, ranges, c)  # fmt: skip
 
 
 @numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
@@ -252,19 +238,7 @@ def visibility_counts_kernel(
     Ts: np.ndarray,
     ranges: np.ndarray,
     band_of: np.ndarray,
-    fov_up_ext: float,
-    fov_down_ext: float,
-    max_range: float,
-    half_rows: int,
-    half_cols: int,
-    tau0: float,
-    tau_rel: float,
-    beam: float,
-    max_tan: float,
-    default_tan: float,
-    ego: float,
-    min_cos_view: float,
-    lateral_margin: float,
+    c: VisibilityTest,
     n_free: np.ndarray,
     n_hit: np.ndarray,
 ) -> None:  # pragma: no cover - compiled
@@ -276,6 +250,7 @@ def visibility_counts_kernel(
     K = Ts.shape[0]
     B = n_free.shape[0]
     H, W = ranges.shape[1], ranges.shape[2]
+    ego = c.ego
     origins = np.empty((K, 3))
     for k in range(K):
         ox, oy, oz = _origin(Ts[k])
@@ -313,12 +288,11 @@ def visibility_counts_kernel(
             for j in range(n):
                 x, y, z = sub[3 * j], sub[3 * j + 1], sub[3 * j + 2]
                 qx, qy, qz = _to_query(x, y, z, m)
-                r, v, u, valid = fast_uv(qx, qy, qz, fov_up_ext, fov_down_ext, H + 2, W, 0.0, max_range)
+                r, v, u, valid = fast_uv(qx, qy, qz, c.fov_up_ext, c.fov_down_ext, H + 2, W, 0.0, c.max_range)
                 rr, cc, near = floor_uv(v, u, H + 2, W)
                 rr -= np.int32(1)  # the extended field's rows 0 and H+1 lie outside the image
                 tau, graze = _tau(x, y, z, np.float64(sub_n[3 * j]), np.float64(sub_n[3 * j + 1]),
-                                  np.float64(sub_n[3 * j + 2]), ox, oy, oz, max(r, 1e-12), tau0, tau_rel, beam,
-                                  max_tan, default_tan)  # fmt: skip
+                                  np.float64(sub_n[3 * j + 2]), ox, oy, oz, max(r, 1e-12), c)  # fmt: skip
                 seen = valid & act[j]
                 inside = seen & ~near & (r >= ego) & (rr >= 0) & (rr < H)
                 rng[j] = r
@@ -347,13 +321,12 @@ def visibility_counts_kernel(
                 col = cols[j]
                 if todo[j] == 2:
                     qx, qy, qz = _to_query(x, y, z, m)
-                    r, v, u, valid = _pixel(qx, qy, qz, fov_up_ext, fov_down_ext, H + 2, W, 0.0, max_range)
+                    r, v, u, valid = _pixel(qx, qy, qz, c.fov_up_ext, c.fov_down_ext, H + 2, W, 0.0, c.max_range)
                     row = int(v) - 1
                     col = int(u)
                     if not valid or r < ego or row < 0 or row >= H:
                         continue
-                st = _state_at(x, y, z, ox, oy, oz, r, row, col, taus[j], grazing[j], img, half_rows, half_cols,
-                               ego, min_cos_view, lateral_margin)  # fmt: skip
+                st = _state_at(x, y, z, ox, oy, oz, r, row, col, taus[j], grazing[j], img, c)
                 if st == 1:
                     for b in range(band_of[k]):
                         n_free[b, i] += 1
@@ -362,26 +335,7 @@ def visibility_counts_kernel(
                         n_hit[b, i] += 1
 
 
-def _kernel_args(sensor: Sensor, beam_scale: float, max_incidence: float, default_incidence: float) -> tuple:
-    """The sensor- and parameter-derived scalars both kernels take."""
-    up, down, _ = extended_fov(sensor)
-    beam = beam_scale * max(sensor.fov_rad / sensor.H, 2.0 * math.pi / sensor.W)
-    return (
-        up,
-        down,
-        float(sensor.max_range),
-        beam,
-        math.tan(math.radians(max_incidence)),
-        math.tan(math.radians(default_incidence)),
-    )
-
-
-def classify(
-    xyz: np.ndarray,
-    normals: np.ndarray,
-    active: np.ndarray,
-    T_query_target: np.ndarray,
-    query_ranges: np.ndarray,
+def kernel_constants(
     sensor: Sensor,
     *,
     half_rows: int,
@@ -394,14 +348,41 @@ def classify(
     ego_range: float,
     max_view_change: float = 180.0,
     lateral_margin: float = 0.0,
-) -> np.ndarray:
-    """(N,) int8 NONE / FREE / HIT of target points against one query range image.
+) -> VisibilityTest:
+    """The kernels' `VisibilityTest` from the sensor and the test's parameters (degrees, metres)."""
+    up, down, _ = extended_fov(sensor)
+    return VisibilityTest(
+        up,
+        down,
+        float(sensor.max_range),
+        int(half_rows),
+        int(half_cols),
+        float(tau0),
+        float(tau_rel),
+        beam_scale * max(sensor.fov_rad / sensor.H, 2.0 * math.pi / sensor.W),
+        math.tan(math.radians(max_incidence)),
+        math.tan(math.radians(default_incidence)),
+        float(ego_range),
+        math.cos(math.radians(min(max_view_change, 180.0))),
+        float(lateral_margin),
+    )
 
-    ``max_view_change`` (degrees), ``lateral_margin`` (metres): a query that sees the point from a direction
-    turned further than max_view_change from the target scan's counts a return within tau up to lateral_margin
-    aside as HIT.
-    """
-    up, down, max_range, beam, max_tan, default_tan = _kernel_args(sensor, beam_scale, max_incidence, default_incidence)
+
+def classify(
+    xyz: np.ndarray,
+    normals: np.ndarray,
+    active: np.ndarray,
+    T_query_target: np.ndarray,
+    query_ranges: np.ndarray,
+    sensor: Sensor,
+    **test: float,
+) -> np.ndarray:
+    """(N,) int8 NONE / FREE / HIT of target points against one query range image; ``test``: the keywords of
+    `kernel_constants` (half_rows, half_cols, tau0, tau_rel, beam_scale, max_incidence, default_incidence, ego_range,
+    and optionally max_view_change in degrees and lateral_margin in metres: a query that sees the point from a
+    direction turned further than max_view_change from the target scan's counts a return within tau up to
+    lateral_margin aside as HIT)."""
+    c = kernel_constants(sensor, **test)  # type: ignore[arg-type]
     # the kernel indexes the query image by the sensor's pixel of each point, without bounds checks
     xyz = native_array(xyz, "visibility points", dtype=np.float64, shape=(None, 3))
     normals = native_array(normals, "visibility normals", dtype=np.float32, shape=(xyz.shape[0], 3))
@@ -409,27 +390,7 @@ def classify(
     T = native_array(T_query_target, "visibility pose", dtype=np.float64, shape=(4, 4), finite=True)
     ranges = native_array(query_ranges, "visibility range image", dtype=np.float32, shape=(sensor.H, sensor.W))
     out = np.zeros(xyz.shape[0], dtype=np.int8)
-    visibility_kernel(
-        xyz,
-        normals,
-        active,
-        T,
-        ranges,
-        up,
-        down,
-        max_range,
-        int(half_rows),
-        int(half_cols),
-        float(tau0),
-        float(tau_rel),
-        beam,
-        max_tan,
-        default_tan,
-        float(ego_range),
-        math.cos(math.radians(min(max_view_change, 180.0))),
-        float(lateral_margin),
-        out,
-    )
+    visibility_kernel(xyz, normals, active, T, ranges, c, out)
     return out
 
 
@@ -442,21 +403,11 @@ def count_states(
     band_of: np.ndarray,
     n_bands: int,
     sensor: Sensor,
-    *,
-    half_rows: int,
-    half_cols: int,
-    tau0: float,
-    tau_rel: float,
-    beam_scale: float,
-    max_incidence: float,
-    default_incidence: float,
-    ego_range: float,
-    max_view_change: float = 180.0,
-    lateral_margin: float = 0.0,
+    **test: float,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(n_free, n_hit), each (n_bands, N) int16: `classify` against K query scans at once, counted per vote band
     (scan k counts in bands 0 .. band_of[k]-1), without the (K, N) states in between; both cores used."""
-    up, down, max_range, beam, max_tan, default_tan = _kernel_args(sensor, beam_scale, max_incidence, default_incidence)
+    c = kernel_constants(sensor, **test)  # type: ignore[arg-type]
     n = xyz.shape[0]
     n_free = np.zeros((n_bands, n), dtype=np.int16)
     n_hit = np.zeros((n_bands, n), dtype=np.int16)
@@ -472,19 +423,7 @@ def count_states(
         native_array(Ts, "visibility poses", dtype=np.float64, shape=(K, 4, 4), finite=True),
         native_array(query_ranges, "visibility range images", dtype=np.float32, shape=(K, sensor.H, sensor.W)),
         native_array(band_of, "vote bands", dtype=np.int64, shape=(K,)),
-        up,
-        down,
-        max_range,
-        int(half_rows),
-        int(half_cols),
-        float(tau0),
-        float(tau_rel),
-        beam,
-        max_tan,
-        default_tan,
-        float(ego_range),
-        math.cos(math.radians(min(max_view_change, 180.0))),
-        float(lateral_margin),
+        c,
         n_free,
         n_hit,
     )
