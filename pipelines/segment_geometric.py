@@ -8,6 +8,7 @@ parameters skips finished scans; other parameters are refused unless ``force``.
 from __future__ import annotations
 
 import time
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -69,13 +70,22 @@ def label_scans(
     scans = range(len(store)) if scans is None else scans
     detector = GeometricDetector(store, GeometricParams.from_kwargs(**params))
     moving = total = skipped = 0
-    with progress.task("segment (geometric)", total=len(scans)) as bar:
+    todo = [t for t in scans if not is_predicted(out, store.names[t])]
+    to_label = set(todo)
+    # one thread refines the next scan's pose pairs while this scan's parallel test runs (`prepare`)
+    with progress.task("segment (geometric)", total=len(scans)) as bar, ThreadPoolExecutor(1) as ahead:
+        pending = iter(todo[1:])
+        prepared: Future | None = None
         for t in scans:
             name, n = store.names[t], store.num_points(t)
-            if is_predicted(out, name):
+            if t not in to_label:
                 moving += int(np.count_nonzero(read_prediction(out, name, expected=n) == PRED_MOVING))
                 skipped += 1
             else:
+                if prepared is not None:
+                    prepared.result()  # raises what the thread raised
+                nxt = next(pending, None)
+                prepared = None if nxt is None else ahead.submit(detector.prepare, nxt)
                 det = detector.detect(t)
                 write_prediction(out, name, det.mos, det.prob)
                 moving += int(np.count_nonzero(det.moving))

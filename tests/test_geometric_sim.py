@@ -118,3 +118,23 @@ def test_fused_parallel_counts_equal_the_per_pair_states(sim_store):
         assert ref_free.shape == (2, xyz.shape[0]) and ref_free.sum() > 0 and ref_hit.sum() > 0
         np.testing.assert_array_equal(fast_free, ref_free)
         np.testing.assert_array_equal(fast_hit, ref_hit)
+
+
+def test_pairs_prepared_in_a_thread_give_the_same_labels(sim_store):
+    # segment refines the next scan's pose pairs in a thread while this scan's test runs (`prepare`); every
+    # pair's pose depends on its two scans only, so the labels and probabilities equal a detector's on its own
+    from concurrent.futures import ThreadPoolExecutor
+
+    from sgmos_tools.detect import GeometricDetector
+    from sgmos_tools.detect.params import neighbours
+
+    threaded, alone = GeometricDetector(sim_store), GeometricDetector(sim_store)
+    with ThreadPoolExecutor(1) as pool:
+        ahead = pool.submit(threaded.prepare, 13)
+        first = threaded.detect(12)
+        ahead.result()
+    assert all((min(13, j), max(13, j)) in threaded._pairs for j in neighbours(13, len(sim_store), threaded.params))
+    second = threaded.detect(13)
+    for got, ref in ((first, alone.detect(12)), (second, alone.detect(13))):
+        np.testing.assert_array_equal(got.mos, ref.mos)
+        np.testing.assert_array_equal(got.prob, ref.prob)

@@ -6,8 +6,10 @@ A point of scan t is moving when enough other scans, past and future, saw throug
 
 from __future__ import annotations
 
+import threading
 from collections import OrderedDict
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -62,20 +64,33 @@ class GeometricDetector:
         self._cache: OrderedDict[int, np.ndarray] = OrderedDict()
         self._coarse: OrderedDict[int, tuple[np.ndarray, np.ndarray, Sensor]] = OrderedDict()
         self._cache_size = max(cache, 1)
-        self._pairs: dict[tuple[int, int], np.ndarray] = {}  # (a, b), a < b -> refined T_b<-a
+        self._pairs: OrderedDict[tuple[int, int], np.ndarray] = OrderedDict()  # (a, b), a < b -> refined T_b<-a
         self._samples: OrderedDict[int, np.ndarray] = OrderedDict()
+        self._lock = threading.Lock()  # the caches may be filled by `prepare` in a thread beside `detect`
+
+    def _cached(self, cache: OrderedDict, key: Any) -> Any:
+        """An LRU cache's entry (None when missing), marked as just used."""
+        with self._lock:
+            hit = cache.get(key)
+            if hit is not None:
+                cache.move_to_end(key)
+            return hit
+
+    def _keep(self, cache: OrderedDict, key: Any, value: Any, size: int) -> None:
+        """Put an entry into an LRU cache of ``size`` entries, dropping the oldest beyond it."""
+        with self._lock:
+            cache[key] = value
+            cache.move_to_end(key)
+            while len(cache) > size:
+                cache.popitem(last=False)
 
     def coarse(self, i: int) -> tuple[np.ndarray, np.ndarray, Sensor]:
         """Scan i's coarse range image, its normals and sensor, for pose refinement (LRU cache)."""
-        hit = self._coarse.get(i)
+        hit = self._cached(self._coarse, i)
         if hit is None:
             img, sensor = coarse_image(self.store.range_image(i, mmap=True), self.store.sensor)
             hit = (img, range_image_normals(img), sensor)
-            self._coarse[i] = hit
-            if len(self._coarse) > self._cache_size:
-                self._coarse.popitem(last=False)
-        else:
-            self._coarse.move_to_end(i)
+            self._keep(self._coarse, i, hit, self._cache_size)
         return hit
 
     def relative(self, t: int, j: int) -> np.ndarray:
@@ -87,20 +102,25 @@ class GeometricDetector:
         if not self.params.refine_poses:
             return relative_pose(self.store.pose(j), self.store.pose(t))
         a, b = min(t, j), max(t, j)
-        T_ba = self._pairs.get((a, b))
+        T_ba = self._cached(self._pairs, (a, b))
         if T_ba is None:
             img, normals, sensor = self.coarse(b)
             T_ba, _ = refine_pose(self.sample(a), relative_pose(self.store.pose(b), self.store.pose(a)), img,
                                   normals, sensor)  # fmt: skip
-            self._pairs[(a, b)] = T_ba
-            if len(self._pairs) > 64 * self._cache_size:  # drop the oldest pairs of a long sequence
-                for k in list(self._pairs)[: len(self._pairs) // 2]:
-                    del self._pairs[k]
+            self._keep(self._pairs, (a, b), T_ba, 64 * self._cache_size)  # the oldest pairs of a long sequence go
         return T_ba if t == a else invert(T_ba)
+
+    def prepare(self, t: int) -> None:
+        """Refine every pair scan t's test needs, as `detect(t)` would first: run in a thread beside `detect` of
+        the scan before, it overlaps the single-threaded refinement with the parallel test (each pair's pose is
+        a function of its two scans only, so the labels are the same)."""
+        if self.params.refine_poses:
+            for j in neighbours(t, len(self.store), self.params):
+                self.relative(t, j)
 
     def sample(self, i: int) -> np.ndarray:
         """An evenly spread subset of scan i's points (inside the image, beyond the ego range) for refinement."""
-        hit = self._samples.get(i)
+        hit = self._cached(self._samples, i)
         if hit is None:
             xyz = self.store.points(i)[:, :3].astype(np.float64)
             row, col = self.store.pixels(i)
@@ -110,23 +130,15 @@ class GeometricDetector:
             idx = idx[pixel_order(row[idx], col[idx], r[idx], self.store.sensor.H, self.store.sensor.W)]
             step = max(1, idx.size // max(self.params.refine_points, 1))
             hit = xyz[idx[::step]]
-            self._samples[i] = hit
-            if len(self._samples) > self._cache_size:
-                self._samples.popitem(last=False)
-        else:
-            self._samples.move_to_end(i)
+            self._keep(self._samples, i, hit, self._cache_size)
         return hit
 
     def ranges(self, i: int) -> np.ndarray:
         """(H, W) float32 ranges of scan i (-1 empty), from a small LRU cache."""
-        img = self._cache.get(i)
+        img = self._cached(self._cache, i)
         if img is None:
             img = np.ascontiguousarray(self.store.range_image(i, mmap=True)[0], dtype=np.float32)
-            self._cache[i] = img
-            if len(self._cache) > self._cache_size:
-                self._cache.popitem(last=False)
-        else:
-            self._cache.move_to_end(i)
+            self._keep(self._cache, i, img, self._cache_size)
         return img
 
     def states(self, t: int, xyz: np.ndarray, normals: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, ...]:
