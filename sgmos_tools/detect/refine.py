@@ -12,6 +12,7 @@ import types
 import numba
 import numpy as np
 
+from ..geometry.compiled import apply_rigid, rigid_rows
 from ..projection.numba_fast import fast_uv, floor_uv
 from ..projection.spherical import make_spherical_pixel, numpy_pixel, scalar_ops
 from ..sensors import Sensor
@@ -55,15 +56,12 @@ def _normal_equations(
     s2 = (band / 3.0) ** 2
     inliers = 0
     npts = xyz.shape[0]
-    t = (Tc[0, 0], Tc[0, 1], Tc[0, 2], Tc[0, 3], Tc[1, 0], Tc[1, 1], Tc[1, 2], Tc[1, 3], Tc[2, 0], Tc[2, 1],
-         Tc[2, 2], Tc[2, 3])  # fmt: skip
+    t = rigid_rows(Tc)
     flat = xyz.reshape(-1)
     rows = np.empty(npts, dtype=np.int32)
     cols = np.empty(npts, dtype=np.int32)
     for i in range(npts):  # vectorised: the pixels with the branch-free angles; near a pixel edge: libm below
-        qx = t[0] * flat[3 * i] + t[1] * flat[3 * i + 1] + t[2] * flat[3 * i + 2] + t[3]
-        qy = t[4] * flat[3 * i] + t[5] * flat[3 * i + 1] + t[6] * flat[3 * i + 2] + t[7]
-        qz = t[8] * flat[3 * i] + t[9] * flat[3 * i + 1] + t[10] * flat[3 * i + 2] + t[11]
+        qx, qy, qz = apply_rigid(flat[3 * i], flat[3 * i + 1], flat[3 * i + 2], t)
         _, v, u, valid = fast_uv(qx, qy, qz, fov_up, fov_down, H, W, 0.0, max_range)
         rr, cc, near = floor_uv(v, u, H, W)
         rows[i] = (np.int32(-2) if near else rr) if valid else np.int32(-1)
@@ -71,10 +69,7 @@ def _normal_equations(
     for i in range(npts):  # in point order, as the numpy steps sum
         if rows[i] == -1:
             continue
-        x, y, z = xyz[i, 0], xyz[i, 1], xyz[i, 2]
-        qx = t[0] * x + t[1] * y + t[2] * z + t[3]
-        qy = t[4] * x + t[5] * y + t[6] * z + t[7]
-        qz = t[8] * x + t[9] * y + t[10] * z + t[11]
+        qx, qy, qz = apply_rigid(xyz[i, 0], xyz[i, 1], xyz[i, 2], t)
         r, c = rows[i], cols[i]
         if r == -2:
             _, v, u, valid = _pixel(qx, qy, qz, fov_up, fov_down, H, W, 0.0, max_range)

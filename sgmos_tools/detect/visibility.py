@@ -14,13 +14,13 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
+from ..geometry.compiled import apply_rigid, rigid_rows
 from ..native_guards import native_array
 from ..projection.numba_fast import fast_uv, floor_uv
 from ..projection.spherical import make_spherical_pixel, scalar_ops
 from ..sensors import Sensor
 
 NONE, FREE, HIT = 0, 1, 2
-_NEAR_EDGE = -2  # row marker of a point the vectorised pass leaves to libm
 
 # The projection's one formula, compiled for scalars exactly as the projection's numba backend does.
 _ops = tuple(numba.njit(cache=True)(f) if isinstance(f, types.FunctionType) else f for f in scalar_ops())
@@ -54,20 +54,6 @@ def extended_fov(sensor: Sensor) -> tuple[float, float, int]:
     """
     d = sensor.fov_rad / sensor.H
     return sensor.fov_up_rad + d, sensor.fov_down_rad - d, sensor.H + 2
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _rigid(T: np.ndarray) -> tuple[float, ...]:  # pragma: no cover - compiled
-    """The top three rows of a 4 x 4 pose as 12 scalars (loop-invariant values LLVM can keep in registers)."""
-    return (T[0, 0], T[0, 1], T[0, 2], T[0, 3], T[1, 0], T[1, 1], T[1, 2], T[1, 3], T[2, 0], T[2, 1], T[2, 2],
-            T[2, 3])  # fmt: skip
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _to_query(x: float, y: float, z: float, m: tuple[float, ...]) -> tuple[float, float, float]:  # pragma: no cover
-    """A target-frame point in the query frame (m: `_rigid` of query <- target); one expression for all paths."""
-    return (m[0] * x + m[1] * y + m[2] * z + m[3], m[4] * x + m[5] * y + m[6] * z + m[7],
-            m[8] * x + m[9] * y + m[10] * z + m[11])  # fmt: skip
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -192,7 +178,7 @@ def _point_state(
     """`_state_at` of one target point, projected into the query image with libm's angles (the reference
     path); T: query <- target."""
     H, W = ranges.shape
-    qx, qy, qz = _to_query(x, y, z, _rigid(T))
+    qx, qy, qz = apply_rigid(x, y, z, rigid_rows(T))
     r, v, u, valid = _pixel(qx, qy, qz, c.fov_up_ext, c.fov_down_ext, H + 2, W, 0.0, c.max_range)
     row = int(v) - 1
     col = int(u)
@@ -279,7 +265,7 @@ def visibility_counts_kernel(
             n_free[b, lo:hi] = 0
             n_hit[b, lo:hi] = 0
         for k in range(K):
-            m = _rigid(Ts[k])
+            m = rigid_rows(Ts[k])
             img = ranges[k]
             ox, oy, oz = origins[k, 0], origins[k, 1], origins[k, 2]
             # pass 1, vectorised: each point's query range, pixel (branch-free angles) and tau; a point within
@@ -287,7 +273,7 @@ def visibility_counts_kernel(
             # (numba_fast.py); todo 1: inside the image, to test
             for j in range(n):
                 x, y, z = sub[3 * j], sub[3 * j + 1], sub[3 * j + 2]
-                qx, qy, qz = _to_query(x, y, z, m)
+                qx, qy, qz = apply_rigid(x, y, z, m)
                 r, v, u, valid = fast_uv(qx, qy, qz, c.fov_up_ext, c.fov_down_ext, H + 2, W, 0.0, c.max_range)
                 rr, cc, near = floor_uv(v, u, H + 2, W)
                 rr -= np.int32(1)  # the extended field's rows 0 and H+1 lie outside the image
@@ -316,17 +302,11 @@ def visibility_counts_kernel(
                     continue
                 i = lo + j
                 x, y, z = xyz[i, 0], xyz[i, 1], xyz[i, 2]
-                r = rng[j]
-                row = rows[j]
-                col = cols[j]
-                if todo[j] == 2:
-                    qx, qy, qz = _to_query(x, y, z, m)
-                    r, v, u, valid = _pixel(qx, qy, qz, c.fov_up_ext, c.fov_down_ext, H + 2, W, 0.0, c.max_range)
-                    row = int(v) - 1
-                    col = int(u)
-                    if not valid or r < ego or row < 0 or row >= H:
-                        continue
-                st = _state_at(x, y, z, ox, oy, oz, r, row, col, taus[j], grazing[j], img, c)
+                if todo[j] == 2:  # near a pixel edge: the reference path, libm's pixel and all
+                    st = _point_state(x, y, z, normals[i, 0], normals[i, 1], normals[i, 2], Ts[k], ox, oy, oz, img,
+                                      c)  # fmt: skip
+                else:
+                    st = _state_at(x, y, z, ox, oy, oz, rng[j], rows[j], cols[j], taus[j], grazing[j], img, c)
                 if st == 1:
                     for b in range(band_of[k]):
                         n_free[b, i] += 1
