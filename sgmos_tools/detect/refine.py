@@ -7,20 +7,16 @@ majority (robust weights, a shrinking inlier band) fix that before the test runs
 
 from __future__ import annotations
 
-import types
-
 import numba
 import numpy as np
 
 from ..geometry.compiled import apply_rigid, rigid_rows
 from ..projection.numba_fast import fast_uv, floor_uv
-from ..projection.spherical import make_spherical_pixel, numpy_pixel, scalar_ops
+from ..projection.numba_fast import pixel_libm as _pixel
+from ..projection.spherical import numpy_pixel
 from ..sensors import Sensor
 
 _PIXEL = numpy_pixel()
-# the projection's one formula, compiled for scalars as the projection's numba backend does
-_ops = tuple(numba.njit(cache=True)(f) if isinstance(f, types.FunctionType) else f for f in scalar_ops())
-_pixel = numba.njit(cache=True)(make_spherical_pixel(*_ops))
 REFINE_BANDS = (2.0, 1.0, 1.0, 1.0, 0.5, 0.25)  # inlier band of each Gauss-Newton step, metres
 
 

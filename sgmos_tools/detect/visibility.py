@@ -8,7 +8,6 @@ return, outside the field of view, too near, too grazing): absence of evidence i
 from __future__ import annotations
 
 import math
-import types
 from typing import NamedTuple
 
 import numba
@@ -17,14 +16,10 @@ import numpy as np
 from ..geometry.compiled import apply_rigid, rigid_rows
 from ..native_guards import native_array
 from ..projection.numba_fast import fast_uv, floor_uv
-from ..projection.spherical import make_spherical_pixel, scalar_ops
+from ..projection.numba_fast import pixel_libm as _pixel
 from ..sensors import Sensor
 
 NONE, FREE, HIT = 0, 1, 2
-
-# The projection's one formula, compiled for scalars exactly as the projection's numba backend does.
-_ops = tuple(numba.njit(cache=True)(f) if isinstance(f, types.FunctionType) else f for f in scalar_ops())
-_pixel = numba.njit(cache=True)(make_spherical_pixel(*_ops))
 
 
 class VisibilityTest(NamedTuple):

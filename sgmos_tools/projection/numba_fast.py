@@ -9,11 +9,12 @@ returning the continuous image coordinates (v, u) so the kernel can floor them a
 from __future__ import annotations
 
 import math
+import types
 
 import numba
 import numpy as np
 
-from .spherical import make_spherical_pixel
+from .spherical import make_spherical_pixel, scalar_ops
 
 #: pixels: a coordinate this close to an integer is recomputed with libm (the approximation errs < 1e-12 px)
 GUARD = 1e-9
@@ -133,3 +134,9 @@ def floor_uv(v: float, u: float, H: int, W: int) -> tuple[int, int, bool]:  # pr
     fu = math.floor(u)
     near = (v - fv < GUARD) | (fv + 1.0 - v < GUARD) | (u - fu < GUARD) | (fu + 1.0 - u < GUARD)
     return np.int32(min(max(fv, 0.0), H - 1.0)), np.int32(min(max(fu, 0.0), W - 1.0)), near
+
+
+# spherical.py's formula with libm's angles, for scalars: the reference the fast path falls back to (and the one
+# every kernel that projects one point at a time calls); the small Python helpers of scalar_ops are jitted here
+_ops = tuple(numba.njit(cache=True)(f) if isinstance(f, types.FunctionType) else f for f in scalar_ops())
+pixel_libm = numba.njit(cache=True)(make_spherical_pixel(*_ops))

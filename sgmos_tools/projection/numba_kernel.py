@@ -8,21 +8,16 @@ to the later point), so the result never depends on threads.
 
 from __future__ import annotations
 
-import types
-
 import numba
 import numpy as np
 
 from .numba_fast import fast_uv, floor_uv
-from .spherical import make_spherical_pixel, scalar_ops
+from .numba_fast import pixel_libm as _pixel
 
 # OpenMP first: an old TBB found beside numba is otherwise tried first, and warns, on every process start.
 if numba.config.THREADING_LAYER == "default":
     numba.config.THREADING_LAYER_PRIORITY = ["omp", "tbb", "workqueue"]
 
-# Builtin math functions numba knows; the small Python helpers are jitted here.
-_ops = tuple(numba.njit(cache=True)(f) if isinstance(f, types.FunctionType) else f for f in scalar_ops())
-_pixel = numba.njit(cache=True)(make_spherical_pixel(*_ops))
 
 _NEAR_EDGE = -2  # row marker of a point the fast pass leaves to libm
 
