@@ -23,3 +23,13 @@ def apply_rigid(x: float, y: float, z: float, m: tuple[float, ...]) -> tuple[flo
     """The point (x, y, z) moved by ``m`` (`rigid_rows` of the pose): R p + t, summed left to right."""
     return (m[0] * x + m[1] * y + m[2] * z + m[3], m[4] * x + m[5] * y + m[6] * z + m[7],
             m[8] * x + m[9] * y + m[10] * z + m[11])  # fmt: skip
+
+
+@numba.njit(cache=True, nogil=True)
+def transform_rows(T: np.ndarray, xyz: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """(N, 3) float64 points moved by the 4 x 4 pose T, one thread, in `apply_rigid`'s order."""
+    m = rigid_rows(T)
+    out = np.empty((xyz.shape[0], 3), dtype=np.float64)
+    for i in range(xyz.shape[0]):
+        out[i, 0], out[i, 1], out[i, 2] = apply_rigid(xyz[i, 0], xyz[i, 1], xyz[i, 2], m)
+    return out
