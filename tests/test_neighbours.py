@@ -95,3 +95,49 @@ def test_point_bounds_equal_numpy_min_and_max_in_the_input_dtype() -> None:
     np.testing.assert_array_equal(point_bounds(one)[1], one[0])
     with pytest.raises(ValueError):
         point_bounds(np.zeros((0, 3)))
+
+
+def test_float32_points_are_searched_at_their_exact_float64_values() -> None:
+    # a map file's float32 points stay float32 in the index; each distance must still be the float64 distance of
+    # the stored values, so a query exactly `radius` away in float64 is within, and one a hair further is not
+    ref32 = (np.random.default_rng(8).uniform(-1.0, 1.0, (2000, 3)) * [3.0, 3.0, 0.4] + [-50.0, 20.0, 1.0]).astype(
+        np.float32
+    )
+    ref64 = ref32.astype(np.float64)
+    radius = 0.125  # a power of two: p + radius is exact in float64 for these magnitudes
+    edge = ref64[:50] + np.array([radius, 0.0, 0.0])
+    past = ref64[50:100] + np.array([radius + 1e-9, 0.0, 0.0])  # lost if the sum were done in float32
+    _, q = _case(13)
+    q = np.concatenate([edge, past, q])
+    want = _brute(ref64, q, radius)
+    assert want[:50].all()
+    index = RadiusIndex(ref32, radius)
+    np.testing.assert_array_equal(index.within(q), want)
+    np.testing.assert_array_equal(index.within(q), RadiusIndex(ref64, radius).within(q))
+    assert index._ref.dtype == np.float32  # the stored copy is the input's width
+    d2_32, i_32 = index.nearest_query(q)
+    d2_64, i_64 = RadiusIndex(ref64, radius).nearest_query(q)
+    np.testing.assert_array_equal(d2_32, d2_64)
+    np.testing.assert_array_equal(i_32, i_64)
+
+
+def test_a_table_that_grows_past_its_first_size_answers_on_a_lattice() -> None:
+    # 6,000 points 0.25 m apart, each alone in a 0.1 m cell: the table starts sized for a quarter of the points
+    # and must double twice. On a lattice the answers are known without the index: a query 0.09 m from a lattice
+    # point along x is within 0.1 of it, one 0.12 m along x is 0.13 m from the next: within no point
+    radius, step = 0.1, 0.25
+    g = np.stack(np.meshgrid(np.arange(30), np.arange(20), np.arange(10), indexing="ij"), axis=-1).reshape(-1, 3)
+    ref = g * step + [12.3, -4.56, 0.789]
+    rng = np.random.default_rng(2)
+    pick = rng.permutation(ref.shape[0])
+    ref = ref[pick]  # no spatial order: cells arrive scattered over the table
+    near = ref + np.array([0.09, 0.0, 0.0])
+    far = ref + np.array([0.12, 0.0, 0.0])
+    index = RadiusIndex(ref, radius)
+    assert index._keys.size == ref.shape[0]
+    assert index._table.size >= 2 * ref.shape[0]  # grew: it began with 2 * 6000 / 4 rounded to 4096 slots
+    assert index.within(near).all()
+    assert not index.within(far).any()
+    d2, idx = index.nearest_query(near)
+    np.testing.assert_allclose(d2, 0.09**2, rtol=1e-9)
+    np.testing.assert_array_equal(idx, np.arange(ref.shape[0]))

@@ -35,7 +35,7 @@ class MapScorer:
     """
 
     def __init__(self, map_xyz: np.ndarray, radius: float = BENCHMARK_RADIUS, voxel: float = 0.0) -> None:
-        self.map_xyz = np.asarray(map_xyz, dtype=np.float64).reshape(-1, 3)
+        self.map_xyz = np.asarray(map_xyz).reshape(-1, 3)  # float32 (a map file) stays so: the index widens exactly
         self.radius = float(radius)
         self.slack = 0.5 * math.sqrt(3.0) * float(voxel or 0.0)  # a voxel mean's largest offset from its points
         self._index = RadiusIndex(self.map_xyz, self.radius)

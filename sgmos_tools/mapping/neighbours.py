@@ -4,8 +4,11 @@ Every reference point goes into the cell ``floor((p - origin) / radius)``; a que
 only in its own cell or one of the 26 around it, and its own cell is looked at first (in a raw map a ground-truth
 point's own copy lies there), so most queries stop after one cell. Cells are found through an open-addressing hash
 table (one or two probes, where the sorted grid this replaced took ~23 binary-search steps in a 10 M-cell map) and
-the points are grouped by cell with a counting sort (no argsort). Open3D's hybrid search, which the grid replaced,
-took 70 % of evaluate-map (see benchmarks/bench_map.py --eval-speed).
+the points are grouped by cell with a counting sort (no argsort). The table keeps space's locality: the 64 cells of
+a 4 x 4 x 4 block share one run of 64 slots (the block is hashed, the cell's place in it is not), so a query's 27
+cells and the next query's (a scan's points come in sweep order) mostly read cache lines already loaded; and it is
+sized by the cells found, not the points (a raw map has ~6 points a cell), growing as they come. Open3D's hybrid
+search, which the grid replaced, took 70 % of evaluate-map (see benchmarks/bench_map.py --eval-speed).
 """
 
 from __future__ import annotations
@@ -26,23 +29,47 @@ def _key(ix: np.int64, iy: np.int64, iz: np.int64) -> np.int64:  # pragma: no co
     return (ix << (2 * _BITS)) | (iy << _BITS) | iz
 
 
+_BLOCK_LOW = (3 << (2 * _BITS)) | (3 << _BITS) | 3  # a key's two low bits per axis: its cell within the block
+
+
 @numba.njit(cache=True, nogil=True, inline="always")
 def _slot(key: np.int64, shift: np.uint64) -> np.int64:  # pragma: no cover - compiled
-    return np.int64((np.uint64(key) * _GOLDEN) >> shift)
+    """First slot to probe: the block's Fibonacci hash (top bits), its low six bits replaced by the cell's place
+    in the block (x, y, z: two bits each). Needs a table of at least 64 slots."""
+    local = (((key >> (2 * _BITS)) & 3) << 4) | (((key >> _BITS) & 3) << 2) | (key & 3)
+    block = np.int64((np.uint64(key & ~np.int64(_BLOCK_LOW)) * _GOLDEN) >> shift)
+    return (block & ~np.int64(63)) | local
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _find(key: np.int64, table: np.ndarray, cell_keys: np.ndarray, shift: np.uint64) -> np.int64:  # pragma: no cover
-    """The cell id of ``key``, or -1 (linear probing; slot value 0 is empty, else cell id + 1)."""
+def _probe(key: np.int64, s: np.int64, table: np.ndarray, keys: np.ndarray) -> np.int64:  # pragma: no cover
+    """Linear probing from slot ``s`` for ``key`` (slot value 0 is empty, else id + 1): its id, or -1."""
     mask = table.shape[0] - 1
-    s = _slot(key, shift)
     while True:
         c = table[s]
         if c == 0:
             return -1
-        if cell_keys[c - 1] == key:
+        if keys[c - 1] == key:
             return c - 1
         s = (s + 1) & mask
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _find(key: np.int64, table: np.ndarray, cell_keys: np.ndarray, shift: np.uint64) -> np.int64:  # pragma: no cover
+    """The cell id of ``key`` in a table of cells, or -1."""
+    return _probe(key, _slot(key, shift), table, cell_keys)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _block_of(key: np.int64) -> np.int64:  # pragma: no cover - compiled
+    """The key of the 4 x 4 x 4 block holding cell ``key`` (its two low bits per axis cleared)."""
+    return key & ~np.int64(_BLOCK_LOW)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _find_block(block: np.int64, table: np.ndarray, keys: np.ndarray, shift: np.uint64) -> np.int64:  # pragma: no cover
+    """The id of ``block`` in a table of blocks, or -1 (a plain Fibonacci hash: block keys' low bits are zero)."""
+    return _probe(block, np.int64((np.uint64(block) * _GOLDEN) >> shift), table, keys)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -94,19 +121,46 @@ def point_bounds(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return _bounds_kernel(pts)
 
 
-@numba.njit(cache=True, nogil=True)
-def _build(pts: np.ndarray, origin: np.ndarray, radius: float, table: np.ndarray, shift: np.uint64) -> tuple:
-    """Hash every point's cell: (cell keys, cell starts, points grouped by cell, their input indices)."""
-    n = pts.shape[0]
-    mask = table.shape[0] - 1
-    cell_keys = np.empty(n, dtype=np.int64)
-    cell_of = np.empty(n, dtype=np.int64)
-    n_cells = 0
-    for i in range(n):
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _cell_keys(pts: np.ndarray, origin: np.ndarray, radius: float) -> np.ndarray:  # pragma: no cover - compiled
+    """Every point's packed cell key (points inside the grid: the index checked its extent)."""
+    keys = np.empty(pts.shape[0], dtype=np.int64)
+    for i in numba.prange(pts.shape[0]):
         ix = np.int64(np.floor((pts[i, 0] - origin[0]) / radius))
         iy = np.int64(np.floor((pts[i, 1] - origin[1]) / radius))
         iz = np.int64(np.floor((pts[i, 2] - origin[2]) / radius))
-        key = _key(ix, iy, iz)
+        keys[i] = _key(ix, iy, iz)
+    return keys
+
+
+@numba.njit(cache=True, nogil=True)
+def _rehash(cell_keys: np.ndarray, n_cells: int, table: np.ndarray, bits: int) -> np.ndarray:  # pragma: no cover
+    """A table of 2^bits slots (the dtype of ``table``) holding the first ``n_cells`` cells."""
+    out = np.zeros(1 << bits, dtype=table.dtype)
+    mask = out.shape[0] - 1
+    shift = np.uint64(64 - bits)
+    for c in range(n_cells):
+        s = _slot(cell_keys[c], shift)
+        while out[s] != 0:
+            s = (s + 1) & mask
+        out[s] = c + 1
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _group(keys: np.ndarray, table: np.ndarray, bits: int) -> tuple:  # pragma: no cover - compiled
+    """Cells of the keys, numbered in order of first appearance, and the points ordered by cell (a counting sort):
+    (cell keys, cell starts, input index of each grouped point, table, its bits). The table doubles whenever it
+    is half full."""
+    n = keys.shape[0]
+    mask = table.shape[0] - 1
+    shift = np.uint64(64 - bits)
+    cell_keys = np.empty(n, dtype=np.int64)
+    cell_of = np.empty(n, dtype=table.dtype)
+    starts = np.zeros(n + 1, dtype=np.int64)
+    n_cells = 0
+    for i in range(n):
+        key = keys[i]
         s = _slot(key, shift)
         while True:
             c = table[s]
@@ -114,26 +168,37 @@ def _build(pts: np.ndarray, origin: np.ndarray, radius: float, table: np.ndarray
                 cell_keys[n_cells] = key
                 n_cells += 1
                 table[s] = n_cells
-                cell_of[i] = n_cells - 1
+                c = n_cells
+                if 2 * n_cells > table.shape[0]:
+                    bits += 1
+                    table = _rehash(cell_keys, n_cells, table, bits)
+                    mask = table.shape[0] - 1
+                    shift = np.uint64(64 - bits)
                 break
             if cell_keys[c - 1] == key:
-                cell_of[i] = c - 1
                 break
             s = (s + 1) & mask
-    starts = np.zeros(n_cells + 1, dtype=np.int64)
-    for i in range(n):
-        starts[cell_of[i] + 1] += 1
+        cell_of[i] = c - 1
+        starts[c] += 1
     for c in range(n_cells):
         starts[c + 1] += starts[c]
-    fill = starts[:-1].copy()
-    ref = np.empty((n, 3), dtype=np.float64)
+    fill = starts[:n_cells].copy()
     order = np.empty(n, dtype=np.int64)
     for i in range(n):
-        p = fill[cell_of[i]]
-        fill[cell_of[i]] += 1
+        c = cell_of[i]
+        order[fill[c]] = i
+        fill[c] += 1
+    return cell_keys[:n_cells].copy(), starts[: n_cells + 1].copy(), order, table, bits
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _gather(pts: np.ndarray, order: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """The points in grouped order, in their dtype (the random reads on both cores)."""
+    ref = np.empty((order.shape[0], 3), dtype=pts.dtype)
+    for p in numba.prange(order.shape[0]):
+        i = order[p]
         ref[p, 0], ref[p, 1], ref[p, 2] = pts[i, 0], pts[i, 1], pts[i, 2]
-        order[p] = i
-    return cell_keys[:n_cells].copy(), starts, ref, order
+    return ref
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
@@ -156,7 +221,9 @@ def _within_kernel(
         x, y, z = q[i, 0], q[i, 1], q[i, 2]
         ok, cx, cy, cz = _cell(x, y, z, origin, radius)
         found = False
-        if not ok or (dilated.shape[0] > 0 and _find(_key(cx, cy, cz), dilated, dilated_keys, dshift) < 0):
+        if not ok or (
+            dilated.shape[0] > 0 and _find_block(_block_of(_key(cx, cy, cz)), dilated, dilated_keys, dshift) < 0
+        ):
             out[i] = False
             continue
         for k in range(27):
@@ -241,29 +308,36 @@ def _min_d2_kernel(
 class RadiusIndex:
     """Answers 'has this query point a reference point within ``radius``?' (and which is nearest) for many queries.
 
-    ``dilated``: also hash every cell next to a reference cell, so that a query far from all reference points is
-    turned away with one probe instead of 27 (for a small reference set searched by many queries).
+    ``dilated``: also hash every 4 x 4 x 4 block of cells that holds a cell next to a reference cell (a small
+    table, in cache), so that a query far from all reference points is turned away with one probe instead of 27
+    (for a small reference set searched by many queries).
     """
 
     def __init__(self, points: np.ndarray, radius: float, *, dilated: bool = False) -> None:
         self.radius = positive(radius, "search radius")
         # the kernel indexes cells computed from the points: finite (N, 3) float64 only
-        pts = native_array(np.reshape(points, (-1, 3)), "search points", dtype=np.float64, shape=(None, 3), finite=True)
+        # float32 points (a PCD/PLY map) stay float32: half the memory and traffic, and the kernels widen every
+        # value exactly, so each distance is the float64 one
+        dtype = np.float32 if np.asarray(points).dtype == np.float32 else np.float64
+        pts = native_array(np.reshape(points, (-1, 3)), "search points", dtype=dtype, shape=(None, 3), finite=True)
         self.size = int(pts.shape[0])
         self._dilated, self._dilated_keys, self._dshift = np.zeros(0, np.int32), np.zeros(0, np.int64), np.uint64(0)
         if self.size == 0:
             return
         lo, hi = point_bounds(pts)
-        self._origin = lo - 2.0 * self.radius  # every reference cell index >= 1
+        self._origin = lo.astype(np.float64) - 2.0 * self.radius  # every reference cell index >= 1
         if float(((hi - self._origin) / self.radius).max()) >= _LIMIT - 1:
             raise InputError(None, f"points span more than {(_LIMIT - 2) * self.radius:.0f} m for radius {self.radius}")
-        self._table, self._shift = _empty_table(self.size)
-        self._keys, self._starts, self._ref, self._order = _build(
-            np.ascontiguousarray(pts), self._origin, self.radius, self._table, self._shift
-        )
+        pts = np.ascontiguousarray(pts)
+        table, _ = _empty_table(max(1, self.size // 4), ids=self.size)  # grows in _group: sized by cells
+        keys = _cell_keys(pts, self._origin, self.radius)
+        self._keys, self._starts, self._order, self._table, bits = _group(keys, table, table.shape[0].bit_length() - 1)
+        self._shift = np.uint64(64 - bits)
+        self._ref = _gather(pts, self._order)
         if dilated:
-            self._dilated, self._dshift = _empty_table(27 * self._keys.size)
-            self._dilated_keys = _dilate(self._keys, self._dilated, self._dshift)
+            self._dilated_keys = np.unique(_neighbour_blocks(self._keys))
+            self._dilated, self._dshift = _empty_table(self._dilated_keys.size)
+            _insert_blocks(self._dilated_keys, self._dilated, self._dshift)
 
     def within(self, queries: np.ndarray) -> np.ndarray:
         """(M,) bool: query points with at least one reference point at distance <= radius (non-finite: False)."""
@@ -298,36 +372,36 @@ class RadiusIndex:
                        self._origin, self.radius, out)  # fmt: skip
 
 
-def _empty_table(n: int) -> tuple[np.ndarray, np.uint64]:
-    """A zeroed hash table with at least twice as many slots as ``n`` keys (short probes), and its shift."""
-    bits = max(4, int(2 * n - 1).bit_length())
-    return np.zeros(1 << bits, dtype=np.int32 if n < (1 << 31) - 1 else np.int64), np.uint64(64 - bits)
+def _empty_table(n: int, ids: int | None = None) -> tuple[np.ndarray, np.uint64]:
+    """A zeroed hash table with at least twice as many slots as ``n`` keys (short probes), and at least the 64 of
+    one block (`_slot`), and its shift; int32 slots unless ``ids`` (default n) cell ids need more."""
+    bits = max(6, int(2 * n - 1).bit_length())
+    wide = (n if ids is None else ids) >= (1 << 31) - 1
+    return np.zeros(1 << bits, dtype=np.int64 if wide else np.int32), np.uint64(64 - bits)
 
 
 @numba.njit(cache=True, nogil=True)
-def _dilate(keys: np.ndarray, table: np.ndarray, shift: np.uint64) -> np.ndarray:  # pragma: no cover - compiled
-    """Insert every cell within one step of a key's cell; returns the table's keys."""
-    mask = table.shape[0] - 1
+def _neighbour_blocks(keys: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """The block of every cell within one step of each key's cell (27 per key, with repeats)."""
     out = np.empty(27 * keys.shape[0], dtype=np.int64)
-    n = 0
     mk = (np.int64(1) << _BITS) - 1
     for c in range(keys.shape[0]):
         k = keys[c]
         cx, cy, cz = k >> (2 * _BITS), (k >> _BITS) & mk, k & mk
-        for j in range(27):
-            key = _key(cx + j // 9 - 1, cy + (j // 3) % 3 - 1, cz + j % 3 - 1)  # reference cells are >= 1
-            s = _slot(key, shift)
-            while True:
-                v = table[s]
-                if v == 0:
-                    out[n] = key
-                    n += 1
-                    table[s] = n
-                    break
-                if out[v - 1] == key:
-                    break
-                s = (s + 1) & mask
-    return out[:n].copy()
+        for j in range(27):  # reference cells are >= 1: no step leaves the grid
+            out[27 * c + j] = _block_of(_key(cx + j // 9 - 1, cy + (j // 3) % 3 - 1, cz + j % 3 - 1))
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _insert_blocks(blocks: np.ndarray, table: np.ndarray, shift: np.uint64) -> None:  # pragma: no cover - compiled
+    """Hash distinct block keys into an empty table (slot value: block id + 1)."""
+    mask = table.shape[0] - 1
+    for b in range(blocks.shape[0]):
+        s = np.int64((np.uint64(blocks[b]) * _GOLDEN) >> shift)
+        while table[s] != 0:
+            s = (s + 1) & mask
+        table[s] = b + 1
 
 
 def within_radius(reference: np.ndarray, queries: np.ndarray, radius: float) -> np.ndarray:
