@@ -6,8 +6,9 @@ scans), in this process, one after the other: preprocess with dataset poses (no 
 geometric segment on the KISS-ICP store; build-map ``--voxel 0`` from the ground truth and evaluate-map on it;
 then network segment with the demo checkpoint on ``--net-frames`` scans of the same seed at its sensor (64 x 512,
 one torch thread): the old path (recompute, torch kNN vote) against feature reuse and the compiled vote
-(bench_segment_reuse.measure_arms). Wall and process CPU seconds (all threads) per stage; every output is written
-afresh in ``--work``.
+(bench_segment_reuse.measure_arms). Wall and process CPU seconds (all threads) per stage, and the CPU seconds the
+hypervisor stole from the machine meanwhile (``steal_s``: where it is large, the host was busy and the stage's wall
+time is not comparable); every output is written afresh in ``--work``.
 
     python benchmarks/bench_stages.py --work out/bench-stages --seed 31 --frames 80
 """
@@ -31,6 +32,16 @@ def timed(fn: Callable[[], Any]) -> tuple[Any, float, float]:
     return out, time.perf_counter() - w, time.process_time() - c
 
 
+def steal_s() -> float:
+    """CPU seconds the hypervisor has taken from this virtual machine since boot, all cores (Linux /proc/stat;
+    0 elsewhere): a stage that ran while the host was busy shows it here, and its wall time is not comparable."""
+    try:
+        fields = Path("/proc/stat").read_text().split("\n", 1)[0].split()
+        return int(fields[8]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return 0.0
+
+
 def main() -> None:
     from sgmos_tools.pipelines.build_map import build_map
     from sgmos_tools.pipelines.evaluate_map import evaluate_map
@@ -50,8 +61,9 @@ def main() -> None:
     rows: dict[str, dict[str, float]] = {}
 
     def stage(name: str, fn: Callable[[], Any]) -> Any:
+        s0 = steal_s()
         out, wall, cpu = timed(fn)
-        rows[name] = {"wall_s": round(wall, 2), "cpu_s": round(cpu, 2)}
+        rows[name] = {"wall_s": round(wall, 2), "cpu_s": round(cpu, 2), "steal_s": round(steal_s() - s0, 2)}
         print(name, rows[name], flush=True)
         return out
 
