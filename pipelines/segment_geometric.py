@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from sgmos_tools.detect import GeometricDetector, GeometricParams
+from sgmos_tools.detect.detector import Evidence
 from sgmos_tools.io.predictions import is_predicted, prepare_predictions_dir, read_prediction, write_prediction
 from sgmos_tools.labels import PRED_MOVING
 from sgmos_tools.store import SequenceStore, open_store
@@ -72,27 +73,61 @@ def label_scans(
     moving = total = skipped = 0
     todo = [t for t in scans if not is_predicted(out, store.names[t])]
     to_label = set(todo)
-    # one thread refines the next scan's pose pairs while this scan's parallel test runs (`prepare`)
-    with progress.task("segment (geometric)", total=len(scans)) as bar, ThreadPoolExecutor(1) as ahead:
+
+    def finish(ev: Evidence) -> int:
+        """Vote, grow and write one scan; its moving points."""
+        det = detector.decide(ev)
+        name = store.names[ev.t]
+        write_prediction(out, name, det.mos, det.prob)
+        fault_point(f"labelled {store.root.name} {name}")
+        return int(np.count_nonzero(det.moving))
+
+    # three stages overlap on two cores: one thread refines the next scan's pose pairs (`prepare`) and one
+    # finishes the last scan (`decide`, single-threaded numpy) while this scan's parallel test runs; each scan's
+    # result depends on its own inputs only, and the writes keep scan order
+    with progress.task("segment (geometric)", total=len(scans)) as bar, ThreadPoolExecutor(1) as ahead, \
+            ThreadPoolExecutor(1) as behind:  # fmt: skip
         pending = iter(todo[1:])
         prepared: Future | None = None
+        finishing: Future | None = None
         for t in scans:
-            name, n = store.names[t], store.num_points(t)
+            n = store.num_points(t)
             if t not in to_label:
-                moving += int(np.count_nonzero(read_prediction(out, name, expected=n) == PRED_MOVING))
+                moving += int(np.count_nonzero(read_prediction(out, store.names[t], expected=n) == PRED_MOVING))
                 skipped += 1
             else:
                 if prepared is not None:
                     prepared.result()  # raises what the thread raised
                 nxt = next(pending, None)
                 prepared = None if nxt is None else ahead.submit(detector.prepare, nxt)
-                det = detector.detect(t)
-                write_prediction(out, name, det.mos, det.prob)
-                moving += int(np.count_nonzero(det.moving))
-                fault_point(f"labelled {store.root.name} {name}")
+                ev = detector.evidence(t)
+                if finishing is not None:
+                    moving += finishing.result()
+                    bar.advance()
+                if overlap_safe():
+                    finishing = behind.submit(finish, ev)
+                else:
+                    finishing = None
+                    moving += finish(ev)
+                    bar.advance()
             total += n
+            if t not in to_label:
+                bar.advance()
+        if finishing is not None:
+            moving += finishing.result()
             bar.advance()
     return moving, total, skipped
+
+
+def overlap_safe() -> bool:
+    """Whether numba's threading layer takes parallel kernels launched from two threads at once (OpenMP and TBB
+    do; the workqueue fallback aborts the process), known once a parallel kernel has run."""
+    import numba
+
+    try:
+        return numba.threading_layer() in ("omp", "tbb")
+    except ValueError:  # no parallel kernel has run yet
+        return False
 
 
 def geometric_tasks(

@@ -207,6 +207,29 @@ def test_compiled_normals_equal_the_numpy_form():
         np.testing.assert_allclose(fast, ref, rtol=0, atol=2e-7)
 
 
+def test_point_geometry_equals_numpy_norm_and_gather():
+    # the detector's per-point range and normal: numpy's row norm to the last bit (the active mask and the
+    # growth's range test compare it), the pixel's normal on the image and NaN off it
+    from sgmos_tools.detect.normals import point_geometry
+
+    rng = np.random.default_rng(9)
+    n, H, W = 5000, 16, 64
+    xyz = rng.normal(size=(n, 3)) * [30.0, 30.0, 2.0]
+    row = rng.integers(-1, H, n).astype(np.int32)  # -1: off the image
+    col = rng.integers(0, W, n).astype(np.int32)
+    img = rng.normal(size=(H, W, 3)).astype(np.float32)
+    img[3, 5] = np.nan
+    row[:4], col[:4] = 3, 5
+    r, normals = point_geometry(xyz, row, col, img)
+    np.testing.assert_array_equal(r, np.linalg.norm(xyz, axis=1))
+    on = row >= 0
+    assert normals.dtype == np.float32 and 0 < on.sum() < n
+    np.testing.assert_array_equal(normals[on], img[row[on], col[on]])
+    assert np.isnan(normals[~on]).all() and np.isnan(normals[:4]).all()
+    with pytest.raises(ValueError):
+        point_geometry(xyz, np.full(n, H, np.int32), col, img)
+
+
 def test_fused_counts_take_the_reference_pixel_on_pixel_edges():
     """Points exactly on pixel edges (of the extended field the test projects with) against a checkerboard of
     HIT / FREE / empty pixels and a one-pixel window: a pixel off by one changes the state, so the fused kernel's

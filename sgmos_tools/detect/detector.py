@@ -9,7 +9,7 @@ from __future__ import annotations
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -19,7 +19,7 @@ from ..labels import MOS_MOVING, MOS_STATIC
 from ..sensors import Sensor
 from ..store import SequenceStore
 from .grow import grow_3d, grow_region
-from .normals import range_image_normals
+from .normals import point_geometry, range_image_normals
 from .params import GeometricParams, neighbours
 from .refine import coarse_image, refine_pose
 from .sample import pixel_order
@@ -44,6 +44,24 @@ class Detection:
     @property
     def moving(self) -> np.ndarray:
         return self.mos == MOS_MOVING
+
+
+class Evidence(NamedTuple):
+    """What `GeometricDetector.decide` needs of one scan t: its points (float64, original order), their pixels
+    (row -1: off the image), range image, ranges, active mask, normal image and per-point normals, and the FREE /
+    HIT counts per vote band (n_bands, N)."""
+
+    t: int
+    xyz: np.ndarray
+    row: np.ndarray
+    col: np.ndarray
+    image: np.ndarray
+    r: np.ndarray
+    active: np.ndarray
+    normal_img: np.ndarray
+    normals: np.ndarray
+    n_free: np.ndarray
+    n_hit: np.ndarray
 
 
 class GeometricDetector:
@@ -214,19 +232,27 @@ class GeometricDetector:
 
     def detect(self, t: int) -> Detection:
         """MOS classes and moving probabilities of every point of scan t."""
+        return self.decide(self.evidence(t))
+
+    def evidence(self, t: int) -> Evidence:
+        """Scan t's points, normals and their FREE / HIT counts against every neighbour: the parallel part of
+        `detect`, which `decide` finishes on one thread (so that a pipeline can overlap the two of adjacent scans)."""
         p, store = self.params, self.store
         xyz = store.points(t)[:, :3].astype(np.float64)
         row, col = store.pixels(t)
         image = np.asarray(store.range_image(t))
-        on_image = row >= 0
-        r = np.linalg.norm(xyz, axis=1)
-        active = on_image & (r >= p.ego_range)
         normal_img = range_image_normals(image)
-        normals = np.full(xyz.shape, np.nan, dtype=np.float32)
-        normals[on_image] = normal_img[row[on_image], col[on_image]]
-
+        r, normals = point_geometry(xyz, row, col, normal_img)
+        active = (row >= 0) & (r >= p.ego_range)
         n_free_b, n_hit_b = self.counts(t, xyz, normals, active)
-        moving, prob, n_free, n_hit = self.vote(n_free_b, n_hit_b)
+        return Evidence(t, xyz, row, col, image, r, active, normal_img, normals, n_free_b, n_hit_b)
+
+    def decide(self, ev: Evidence) -> Detection:
+        """The vote and region growing over scan ``ev.t``'s `evidence`: its `Detection`."""
+        p, store, t = self.params, self.store, ev.t
+        xyz, row, col, image, r, active = ev.xyz, ev.row, ev.col, ev.image, ev.r, ev.active
+        normal_img, normals, n_hit_b = ev.normal_img, ev.normals, ev.n_hit
+        moving, prob, n_free, n_hit = self.vote(ev.n_free, ev.n_hit)
         n_neighbours = len(neighbours(t, len(store), p))
         moving &= active
         grown_count = 0

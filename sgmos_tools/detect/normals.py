@@ -108,3 +108,40 @@ def range_image_normals(image: np.ndarray, *, max_jump: float = 0.1, min_jump: f
     """
     img = np.ascontiguousarray(image, dtype=np.float32)
     return _normals_kernel(img, float(max_jump), float(min_jump))
+
+
+@numba.njit(cache=True, nogil=True)
+def _point_geometry_kernel(
+    xyz: np.ndarray, row: np.ndarray, col: np.ndarray, normal_img: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover - compiled
+    n = xyz.shape[0]
+    r = np.empty(n)
+    normals = np.full((n, 3), np.nan, dtype=np.float32)
+    for i in range(n):
+        x, y, z = xyz[i, 0], xyz[i, 1], xyz[i, 2]
+        r[i] = math.sqrt(x * x + y * y + z * z)
+        if row[i] >= 0:
+            normals[i, 0] = normal_img[row[i], col[i], 0]
+            normals[i, 1] = normal_img[row[i], col[i], 1]
+            normals[i, 2] = normal_img[row[i], col[i], 2]
+    return r, normals
+
+
+def point_geometry(
+    xyz: np.ndarray, row: np.ndarray, col: np.ndarray, normal_img: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(range (N,) float64, normal (N, 3) float32) of each point: its pixel's normal, NaN off the image (row < 0).
+    One compiled pass for what numpy did in five (norm, full, two masks, a fancy gather: 25 ms a 64 x 2048 scan);
+    the range is sqrt((x^2 + y^2) + z^2), numpy's norm of a row to the last bit."""
+    from ..native_guards import native_array
+
+    pts = native_array(xyz, "detector points", dtype=np.float64, shape=(None, 3))
+    n = pts.shape[0]
+    img = native_array(normal_img, "normal image", dtype=np.float32, shape=(None, None, 3))
+    rows = native_array(row, "pixel rows", dtype=np.int32, shape=(n,))
+    cols = native_array(col, "pixel columns", dtype=np.int32, shape=(n,))
+    # the kernel indexes the image by each pixel without bounds checks
+    on = rows >= 0
+    if on.any() and (rows[on].max() >= img.shape[0] or cols[on].min() < 0 or cols[on].max() >= img.shape[1]):
+        raise ValueError("point_geometry: a pixel lies outside the normal image")
+    return _point_geometry_kernel(pts, rows, cols, img)
