@@ -50,7 +50,8 @@ def _vote_kernel(
     n_classes: int,
     out: np.ndarray,
 ) -> None:  # pragma: no cover - compiled
-    H, W = rng.shape
+    """rng and pixel_cls padded by `_padded` (half rows of +inf / class 0 above and below, half wrapped columns
+    each side), so the window of pixel (r, c) is [r, r + size) x [c, c + size) with no test or wrap."""
     size = 2 * half + 1
     ss = size * size
     centre = ss // 2
@@ -68,24 +69,13 @@ def _vote_kernel(
             continue
         pr = point_range[i]
         for a in range(size):
-            rr = r0 + a - half
+            line = rng[r0 + a, c0 : c0 + size]
+            line_cls = pixel_cls[r0 + a, c0 : c0 + size]
             for b in range(size):
                 j = a * size + b
-                if rr < 0 or rr >= H:
-                    v = np.float32(np.inf)
-                    cl = 0
-                else:
-                    cc = c0 + b - half  # columns wrap (360 degrees); |b - half| < W, so no division is needed
-                    if cc < 0:
-                        cc += W
-                    elif cc >= W:
-                        cc -= W
-                    v = rng[rr, cc]
-                    cl = pixel_cls[rr, cc]
-                if j == centre:
-                    v = pr
+                v = pr if j == centre else line[b]
                 dist[j] = np.float32(abs(np.float32(v - pr))) * weight[j]
-                cls[j] = cl
+                cls[j] = line_cls[b]
                 taken[j] = False
         for q in range(n_classes):
             counts[q] = 0.0
@@ -164,5 +154,19 @@ def knn_vote_compiled(
     if size // 2 >= W:  # the kernel wraps a column once
         raise ValueError(f"window size {size} is wider than the {W}-column image")
     pixel_cls = _pixel_classes(probs, int(n_classes))
-    _vote_kernel(rng, pixel_cls, point_range, row, col, weight, int(k), size // 2, float(cutoff), int(n_classes), out)
+    h = size // 2
+    _vote_kernel(_padded(rng, h, np.float32(np.inf)), _padded(pixel_cls, h, 0), point_range, row, col, weight, int(k),
+                 h, float(cutoff), int(n_classes), out)  # fmt: skip
+    return out
+
+
+def _padded(a: np.ndarray, h: int, fill: float | int) -> np.ndarray:
+    """(H + 2h, W + 2h) copy of an (H, W) image: ``fill`` in the h rows above and below (off the sensor's
+    field), the columns wrapped h each side (360 degrees), as the window reads them."""
+    H, W = a.shape
+    out = np.full((H + 2 * h, W + 2 * h), fill, dtype=a.dtype)
+    out[h : h + H, h : h + W] = a
+    if h:
+        out[h : h + H, :h] = a[:, W - h :]
+        out[h : h + H, W + h :] = a[:, :h]
     return out
