@@ -84,6 +84,8 @@ class GeometricDetector:
         self._cache_size = max(cache, 1)
         self._pairs: OrderedDict[tuple[int, int], np.ndarray] = OrderedDict()  # (a, b), a < b -> refined T_b<-a
         self._samples: OrderedDict[int, np.ndarray] = OrderedDict()
+        self._inputs: OrderedDict[int, tuple[np.ndarray, ...]] = OrderedDict()  # read ahead by `prepare`
+        self._queries: OrderedDict[int, tuple[Any, ...]] = OrderedDict()  # stacked ahead by `prepare`
         self._lock = threading.Lock()  # the caches may be filled by `prepare` in a thread beside `detect`
 
     def _cached(self, cache: OrderedDict, key: Any) -> Any:
@@ -93,6 +95,11 @@ class GeometricDetector:
             if hit is not None:
                 cache.move_to_end(key)
             return hit
+
+    def _take(self, cache: OrderedDict, key: Any) -> Any:
+        """Remove and return an entry made ahead of its one use (None when missing)."""
+        with self._lock:
+            return cache.pop(key, None)
 
     def _keep(self, cache: OrderedDict, key: Any, value: Any, size: int) -> None:
         """Put an entry into an LRU cache of ``size`` entries, dropping the oldest beyond it."""
@@ -129,12 +136,23 @@ class GeometricDetector:
         return T_ba if t == a else invert(T_ba)
 
     def prepare(self, t: int) -> None:
-        """Refine every pair scan t's test needs, as `detect(t)` would first: run in a thread beside `detect` of
-        the scan before, it overlaps the single-threaded refinement with the parallel test (each pair's pose is
-        a function of its two scans only, so the labels are the same)."""
-        if self.params.refine_poses:
-            for j in neighbours(t, len(self.store), self.params):
-                self.relative(t, j)
+        """Read scan t's inputs and refine every pair its test needs, as `detect(t)` would first: run in a thread
+        beside `detect` of the scan before, it overlaps this single-threaded work with the parallel test (each
+        pair's pose is a function of its two scans only, and the inputs of scan t only, so the labels are the
+        same)."""
+        self._keep(self._inputs, t, self._scan_inputs(t), 2)
+        self._keep(self._queries, t, self._query_stack(t), 2)  # refines the pairs on the way
+
+    def _scan_inputs(self, t: int) -> tuple[np.ndarray, ...]:
+        """(xyz float64, row, col, range image, ranges, active mask, normal image, per-point normals) of scan t."""
+        store = self.store
+        xyz = store.points(t)[:, :3].astype(np.float64)
+        row, col = store.pixels(t)
+        image = np.asarray(store.range_image(t))
+        normal_img = range_image_normals(image)
+        r, normals = point_geometry(xyz, row, col, normal_img)
+        active = (row >= 0) & (r >= self.params.ego_range)
+        return xyz, row, col, image, r, active, normal_img, normals
 
     def sample(self, i: int) -> np.ndarray:
         """An evenly spread subset of scan i's points (inside the image, beyond the ego range) for refinement."""
@@ -197,6 +215,14 @@ class GeometricDetector:
     def counts(self, t: int, xyz: np.ndarray, normals: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, ...]:
         """(n_free, n_hit), each (len(vote_from), N): the FREE / HIT counts of `states` per vote band, computed in
         one parallel pass over all neighbouring scans (the fast path of `detect`)."""
+        stack = self._take(self._queries, t)
+        Ts, ranges, band_of, n_bands = stack if stack is not None else self._query_stack(t)
+        return count_states(xyz, normals, active, Ts, ranges, band_of, n_bands, self.store.sensor,
+                            **self._test_kwargs(t))  # fmt: skip
+
+    def _query_stack(self, t: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+        """(poses T_j<-t (K, 4, 4), range images (K, H, W), vote bands reached by each, band count) of scan t's
+        K neighbours j, as `count_states` takes them (refining the pairs not yet refined)."""
         js = neighbours(t, len(self.store), self.params)
         bands = np.asarray(sorted(set(self.params.vote_from)), dtype=np.int64)
         offsets = np.abs(np.asarray(js, dtype=np.int64) - t)
@@ -204,8 +230,7 @@ class GeometricDetector:
         Ts = np.stack([self.relative(t, j) for j in js]) if js else np.zeros((0, 4, 4))
         sensor = self.store.sensor
         ranges = np.stack([self.ranges(j) for j in js]) if js else np.zeros((0, sensor.H, sensor.W), np.float32)
-        return count_states(xyz, normals, active, Ts, ranges, band_of, len(bands), self.store.sensor,
-                            **self._test_kwargs(t))  # fmt: skip
+        return Ts, ranges, band_of, len(bands)
 
     def states_counts(self, offsets: np.ndarray, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(n_free, n_hit) per vote band from per-scan `states`: the reference the fused `counts` must equal."""
@@ -237,13 +262,8 @@ class GeometricDetector:
     def evidence(self, t: int) -> Evidence:
         """Scan t's points, normals and their FREE / HIT counts against every neighbour: the parallel part of
         `detect`, which `decide` finishes on one thread (so that a pipeline can overlap the two of adjacent scans)."""
-        p, store = self.params, self.store
-        xyz = store.points(t)[:, :3].astype(np.float64)
-        row, col = store.pixels(t)
-        image = np.asarray(store.range_image(t))
-        normal_img = range_image_normals(image)
-        r, normals = point_geometry(xyz, row, col, normal_img)
-        active = (row >= 0) & (r >= p.ego_range)
+        inputs = self._take(self._inputs, t)
+        xyz, row, col, image, r, active, normal_img, normals = inputs if inputs is not None else self._scan_inputs(t)
         n_free_b, n_hit_b = self.counts(t, xyz, normals, active)
         return Evidence(t, xyz, row, col, image, r, active, normal_img, normals, n_free_b, n_hit_b)
 
