@@ -76,6 +76,7 @@ def label_scans(
 
     def finish(ev: Evidence) -> int:
         """Vote, grow and write one scan; its moving points."""
+        one_thread()  # beside the test, which holds the cores: its radius searches run serially (same results)
         det = detector.decide(ev)
         name = store.names[ev.t]
         write_prediction(out, name, det.mos, det.prob)
@@ -117,6 +118,13 @@ def label_scans(
             moving += finishing.result()
             bar.advance()
     return moving, total, skipped
+
+
+def one_thread() -> None:
+    """Run this thread's numba parallel kernels on one thread (numba's setting is per thread)."""
+    import numba
+
+    numba.set_num_threads(1)
 
 
 def overlap_safe() -> bool:
