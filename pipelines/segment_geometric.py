@@ -76,18 +76,18 @@ def label_scans(
 
     def finish(ev: Evidence) -> int:
         """Vote, grow and write one scan; its moving points."""
-        one_thread()  # beside the test, which holds the cores: its radius searches run serially (same results)
         det = detector.decide(ev)
         name = store.names[ev.t]
         write_prediction(out, name, det.mos, det.prob)
         fault_point(f"labelled {store.root.name} {name}")
         return int(np.count_nonzero(det.moving))
 
-    # three stages overlap on two cores: one thread refines the next scan's pose pairs (`prepare`) and one
-    # finishes the last scan (`decide`, single-threaded numpy) while this scan's parallel test runs; each scan's
-    # result depends on its own inputs only, and the writes keep scan order
+    # three stages overlap on two cores: one thread reads the next scan and refines its pose pairs (`prepare`)
+    # and one finishes the last scan (`decide`, its radius searches on one numba thread beside the test, which
+    # holds the cores) while this scan's parallel test runs; each scan's result depends on its own inputs only,
+    # and the writes keep scan order
     with progress.task("segment (geometric)", total=len(scans)) as bar, ThreadPoolExecutor(1) as ahead, \
-            ThreadPoolExecutor(1) as behind:  # fmt: skip
+            ThreadPoolExecutor(1, initializer=one_thread) as behind:  # fmt: skip
         pending = iter(todo[1:])
         prepared: Future | None = None
         finishing: Future | None = None

@@ -138,3 +138,29 @@ def test_pairs_prepared_in_a_thread_give_the_same_labels(sim_store):
     for got, ref in ((first, alone.detect(12)), (second, alone.detect(13))):
         np.testing.assert_array_equal(got.mos, ref.mos)
         np.testing.assert_array_equal(got.prob, ref.prob)
+
+
+def test_pipelined_labels_equal_serial_ones_and_leave_numba_threads(sim_store, tmp_path, monkeypatch):
+    # segment overlaps three stages (read ahead + refine, test, finish in a thread whose radius searches use one
+    # numba thread); the files must be those of the serial path, and the main thread's numba thread count, which
+    # the test's speed depends on, must be left as it was on either path
+    import numba
+
+    import sgmos_tools.pipelines.segment_geometric as sg
+    from sgmos_tools.io.predictions import prepare_predictions_dir
+    from sgmos_tools.pipelines.segment_geometric import geometric_meta, label_scans
+
+    before = numba.get_num_threads()
+    outs = {}
+    for mode in ("pipelined", "serial"):
+        if mode == "serial":
+            monkeypatch.setattr(sg, "overlap_safe", lambda: False)
+        out = tmp_path / mode
+        prepare_predictions_dir(out, geometric_meta(sim_store, sg.GeometricParams()), force=False)
+        label_scans(sim_store, out, {}, range(10, 15))
+        assert numba.get_num_threads() == before
+        outs[mode] = out
+    names = sorted(p.name for p in outs["serial"].iterdir() if p.suffix in (".label", ".npy"))
+    assert len(names) == 10  # five scans, labels and probabilities
+    for name in names:
+        assert (outs["pipelined"] / name).read_bytes() == (outs["serial"] / name).read_bytes(), name
