@@ -145,10 +145,10 @@ def test_pipelined_labels_equal_serial_ones_and_leave_numba_threads(sim_store, t
     # numba thread); the files must be those of the serial path, and the main thread's numba thread count, which
     # the test's speed depends on, must be left as it was on either path
     import numba
-
     import sgmos_tools.pipelines.segment_geometric as sg
-    from sgmos_tools.io.predictions import prepare_predictions_dir
     from sgmos_tools.pipelines.segment_geometric import geometric_meta, label_scans
+
+    from sgmos_tools.io.predictions import prepare_predictions_dir
 
     before = numba.get_num_threads()
     outs = {}
