@@ -96,6 +96,7 @@ def label_scans(
             if t not in to_label:
                 moving += int(np.count_nonzero(read_prediction(out, store.names[t], expected=n) == PRED_MOVING))
                 skipped += 1
+                bar.advance()
             else:
                 if prepared is not None:
                     prepared.result()  # raises what the thread raised
@@ -112,8 +113,6 @@ def label_scans(
                     moving += finish(ev)
                     bar.advance()
             total += n
-            if t not in to_label:
-                bar.advance()
         if finishing is not None:
             moving += finishing.result()
             bar.advance()

@@ -140,7 +140,10 @@ class GeometricDetector:
         beside `detect` of the scan before, it overlaps this single-threaded work with the parallel test (each
         pair's pose is a function of its two scans only, and the inputs of scan t only, so the labels are the
         same)."""
-        self._keep(self._inputs, t, self._scan_inputs(t), 2)
+        inputs = self._scan_inputs(t)
+        self._keep(self._inputs, t, inputs, 2)
+        if self.params.refine_poses:
+            self.sample(t, inputs)  # from what was just read, not read again for the pairs below
         self._keep(self._queries, t, self._query_stack(t), 2)  # refines the pairs on the way
 
     def _scan_inputs(self, t: int) -> tuple[np.ndarray, ...]:
@@ -154,14 +157,19 @@ class GeometricDetector:
         active = (row >= 0) & (r >= self.params.ego_range)
         return xyz, row, col, image, r, active, normal_img, normals
 
-    def sample(self, i: int) -> np.ndarray:
-        """An evenly spread subset of scan i's points (inside the image, beyond the ego range) for refinement."""
+    def sample(self, i: int, inputs: tuple[np.ndarray, ...] | None = None) -> np.ndarray:
+        """An evenly spread subset of scan i's points (inside the image, beyond the ego range) for refinement;
+        ``inputs``: scan i's `_scan_inputs` when already read (its ranges are numpy's norm to the last bit)."""
         hit = self._cached(self._samples, i)
         if hit is None:
-            xyz = self.store.points(i)[:, :3].astype(np.float64)
-            row, col = self.store.pixels(i)
-            r = np.linalg.norm(xyz, axis=1)
-            idx = np.flatnonzero((row >= 0) & (r >= self.params.ego_range))
+            if inputs is not None:
+                xyz, row, col, _, r, active = inputs[:6]
+            else:
+                xyz = self.store.points(i)[:, :3].astype(np.float64)
+                row, col = self.store.pixels(i)
+                r = np.linalg.norm(xyz, axis=1)
+                active = (row >= 0) & (r >= self.params.ego_range)
+            idx = np.flatnonzero(active)
             # taken in pixel order (then range), not file order, so a shuffled scan refines to the same pose
             idx = idx[pixel_order(row[idx], col[idx], r[idx], self.store.sensor.H, self.store.sensor.W)]
             step = max(1, idx.size // max(self.params.refine_points, 1))
