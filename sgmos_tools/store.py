@@ -136,9 +136,20 @@ class SequenceStore:
         return np.load(self._file("index", i, ".npy"))
 
     def pixels(self, i: int) -> tuple[np.ndarray, np.ndarray]:
-        """(row, col) int32 of every point of scan i, -1 for invalid points."""
-        rc = np.load(self._file("pixels", i, ".npy")).astype(np.int32)
-        return rc[0], rc[1]
+        """(row, col) int32 of every point of scan i, -1 for invalid points. Checked here, once for every kernel
+        that indexes an image by them without bounds checks: (2, N) and inside the sensor's image."""
+        path = self._file("pixels", i, ".npy")
+        rc = np.load(path).astype(np.int32)
+        n = self._npoints[i]
+        if rc.shape != (2, n):
+            raise StoreError(path, f"has pixels of shape {rc.shape}, expected (2, {n})")
+        row, col = rc[0], rc[1]
+        on = row >= 0
+        if n and on.any():
+            H, W = self.sensor.H, self.sensor.W
+            if row.min() < -1 or row.max() >= H or col[on].min() < 0 or col[on].max() >= W:
+                raise StoreError(path, f"has pixels outside the {H} x {W} image")
+        return row, col
 
     def points(self, i: int) -> np.ndarray:
         """(N, 4) float32 points in the scan's original order (degenerate points filtered by preprocess, deskewed

@@ -164,3 +164,34 @@ def test_pipelined_labels_equal_serial_ones_and_leave_numba_threads(sim_store, t
     assert len(names) == 10  # five scans, labels and probabilities
     for name in names:
         assert (outs["pipelined"] / name).read_bytes() == (outs["serial"] / name).read_bytes(), name
+
+
+def test_corrupt_pixels_file_is_refused_in_one_line(sim_store, tmp_path):
+    # the detector's kernels index images by the store's pixels without bounds checks: the store's reader
+    # refuses a pixels file of the wrong shape or outside the image, naming the file, and segment says so in one
+    # line without writing the bad scan's labels
+    import shutil
+
+    from sgmos_tools.cli.main import app
+    from typer.testing import CliRunner
+
+    from sgmos_tools.errors import StoreError
+    from sgmos_tools.store import open_store
+
+    root = tmp_path / "store"
+    shutil.copytree(sim_store.root, root)
+    store = open_store(root)
+    path = root / "pixels" / f"{store.names[3]}.npy"
+    rc = np.load(path)
+    rc[1, rc[0] >= 0] += store.sensor.W  # every column off the image
+    np.save(path, rc)
+    with pytest.raises(StoreError, match="outside the"):
+        store.pixels(3)
+    np.save(path, rc[:, :-5])  # truncated
+    with pytest.raises(StoreError, match="shape"):
+        store.pixels(3)
+    out = tmp_path / "pred"
+    res = CliRunner().invoke(app, ["segment", str(root), "--method", "geometric", "--out", str(out)])
+    assert res.exit_code != 0 and "Traceback" not in res.output
+    assert path.name in res.output and len([ln for ln in res.output.splitlines() if "pixels" in ln]) == 1
+    assert not (out / f"{store.names[3]}.label").exists()
