@@ -4,6 +4,7 @@ the semantic stage trains only the semantic module, bad options fail clearly, DD
 from __future__ import annotations
 
 import os
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -246,7 +247,10 @@ def test_distributed_data_parallel_on_cpu(stores, tmp_path: Path) -> None:
     """Two gloo processes under torchrun train one epoch (each on its half, see the sampler test); rank 0 writes."""
     train_root, _ = stores
     out = tmp_path / "ddp.pt"
-    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_port", "29571"]
+    with socket.socket() as sock:  # a free port: a fixed one collides with another test run on the machine
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_port", str(port)]
     cmd += ["-m", "sgmos_tools.cli.main", "train", str(train_root), "--epochs", "1", "--out", str(out)]
     cmd += ["--width", "4", "--batch", "2", "--workers", "0", "--device", "cpu", "--no-augment", "--quiet"]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
