@@ -6,9 +6,9 @@ join the object when connected to its seeds, as Dynablox grows clusters from eve
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
+from ..jit import numba
 from ..mapping.neighbours import within_radius
 from ..native_guards import native_array
 

@@ -5,8 +5,9 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
+
+from ..jit import numba
 
 
 def _neighbour(a: np.ndarray, drow: int, dcol: int) -> np.ndarray:

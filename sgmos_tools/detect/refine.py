@@ -7,10 +7,10 @@ majority (robust weights, a shrinking inlier band) fix that before the test runs
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
 from ..geometry.compiled import apply_rigid, rigid_rows
+from ..jit import numba
 from ..projection.numba_fast import fast_uv, floor_uv
 from ..projection.numba_fast import pixel_libm as _pixel
 from ..projection.spherical import numpy_pixel

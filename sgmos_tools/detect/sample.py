@@ -6,10 +6,10 @@ order `np.lexsort((r, col, row))` gives, ties included, at a tenth of its cost o
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
 from ..errors import InputError
+from ..jit import numba
 from ..native_guards import native_array
 
 

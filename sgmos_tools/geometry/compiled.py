@@ -7,8 +7,9 @@ last bit. Not imported by the package: only compiled code needs it (numba stays 
 
 from __future__ import annotations
 
-import numba
 import numpy as np
+
+from ..jit import numba
 
 
 @numba.njit(cache=True, nogil=True, inline="always")

@@ -13,10 +13,10 @@ search, which the grid replaced, took 70 % of evaluate-map (see benchmarks/bench
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
 from ..errors import InputError
+from ..jit import numba
 from ..native_guards import native_array, positive
 
 _BITS = 21  # cell index bits per axis: 2 million cells of `radius` (100 km at 5 cm)

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
 from ..errors import InputError
+from ..jit import numba
 from ..native_guards import native_array
 
 

@@ -11,10 +11,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 from ..errors import ConfigError
+from ..jit import numba
 from ..native_guards import native_array, same_length
 
 _BITS = 21  # bits per axis in a packed key: +-2^20 voxels (about +-105 km at 0.1 m)

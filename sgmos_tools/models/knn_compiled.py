@@ -7,10 +7,10 @@ point range, absolute value, times the float32 window weight), so the distances 
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 import torch
 
+from ..jit import numba
 from .knn import gaussian_window
 
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
+from ..jit import numba
 from .beams import make_beam_pixel
 from .numba_kernel import _winners
 

@@ -8,9 +8,9 @@ to the later point), so the result never depends on threads.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
+from ..jit import numba
 from .numba_fast import fast_uv, floor_uv
 from .numba_fast import pixel_libm as _pixel
 

@@ -3,8 +3,9 @@ number of cores): ray construction and the sensor model applied to the hits."""
 
 from __future__ import annotations
 
-import numba
 import numpy as np
+
+from ..jit import numba
 
 
 @numba.njit(cache=True)
