@@ -10,10 +10,10 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-import numba
 import numpy as np
 
 from ..geometry.compiled import apply_rigid, rigid_rows
+from ..jit import numba
 from ..native_guards import native_array
 from ..projection.numba_fast import fast_uv, floor_uv
 from ..projection.numba_fast import pixel_libm as _pixel
@@ -262,6 +262,7 @@ def visibility_counts_kernel(
         for k in range(K):
             m = rigid_rows(Ts[k])
             img = ranges[k]
+            flat_img = img.reshape(-1)  # indexed by unsigned pixel numbers below: no negative-index select
             ox, oy, oz = origins[k, 0], origins[k, 1], origins[k, 2]
             # pass 1, vectorised: each point's query range, pixel (branch-free angles) and tau; a point within
             # GUARD pixels of a pixel edge is left to libm (todo 2), so every pixel is the reference's
@@ -284,9 +285,10 @@ def visibility_counts_kernel(
                 todo[j] = np.int8(2) if seen & near else (np.int8(1) if inside else np.int8(0))
             # the centre pixel decides most points: HIT (counted here) or on to pass 2
             for j in range(n):
-                hit = (todo[j] == 1) & _is_hit(img[rows[j], cols[j]], rng[j], taus[j], ego)
+                pixel = np.uint64(rows[j]) * np.uint64(W) + np.uint64(cols[j])
+                hit = (todo[j] == 1) & _is_hit(flat_img[pixel], rng[j], taus[j], ego)
                 hits[j] = np.int16(hit)
-                todo[j] = np.int8(0) if hit else todo[j]
+                todo[j] = todo[j] & ~np.int8(hit)  # a hit happens only at todo 1
             for b in range(band_of[k]):
                 nh = n_hit[b, lo:hi]
                 for j in range(n):
