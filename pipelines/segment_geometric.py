@@ -7,8 +7,9 @@ parameters skips finished scans; other parameters are refused unless ``force``.
 
 from __future__ import annotations
 
+import itertools
 import time
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -16,7 +17,6 @@ from typing import Any
 import numpy as np
 
 from sgmos_tools.detect import GeometricDetector, GeometricParams
-from sgmos_tools.detect.detector import Evidence
 from sgmos_tools.io.predictions import is_predicted, prepare_predictions_dir, read_prediction, write_prediction
 from sgmos_tools.labels import PRED_MOVING
 from sgmos_tools.store import SequenceStore, open_store
@@ -69,54 +69,56 @@ def label_scans(
         store = open_store(store)
     out = Path(out)
     scans = range(len(store)) if scans is None else scans
-    detector = GeometricDetector(store, GeometricParams.from_kwargs(**params))
-    moving = total = skipped = 0
+    gp = GeometricParams.from_kwargs(**params)
     todo = [t for t in scans if not is_predicted(out, store.names[t])]
-    to_label = set(todo)
+    lanes = max(1, min(numba_threads(), len(todo)))
+    # the range images of every scan within +-far of the lanes' scans are reused by the next ones: keep them all
+    detector = GeometricDetector(store, gp, cache=2 * max(gp.far, gp.near) + 2 + lanes)
+    moving = total = 0
+    done_before = set(scans) - set(todo)
+    for t in scans:
+        n = store.num_points(t)
+        total += n
+        if t in done_before:
+            moving += int(np.count_nonzero(read_prediction(out, store.names[t], expected=n) == PRED_MOVING))
 
-    def finish(ev: Evidence) -> int:
-        """Vote, grow and write one scan; its moving points."""
-        det = detector.decide(ev)
-        name = store.names[ev.t]
+    def label(t: int) -> int:
+        """Test, vote, grow and write scan t; its moving points."""
+        det = detector.detect(t)
+        name = store.names[t]
         write_prediction(out, name, det.mos, det.prob)
         fault_point(f"labelled {store.root.name} {name}")
         return int(np.count_nonzero(det.moving))
 
-    # three stages overlap on two cores: one thread reads the next scan and refines its pose pairs (`prepare`)
-    # and one finishes the last scan (`decide`, its radius searches on one numba thread beside the test, which
-    # holds the cores) while this scan's parallel test runs; each scan's result depends on its own inputs only,
-    # and the writes keep scan order
-    with progress.task("segment (geometric)", total=len(scans)) as bar, ThreadPoolExecutor(1) as ahead, \
-            ThreadPoolExecutor(1, initializer=one_thread) as behind:  # fmt: skip
-        pending = iter(todo[1:])
-        prepared: Future | None = None
-        finishing: Future | None = None
-        for t in scans:
-            n = store.num_points(t)
-            if t not in to_label:
-                moving += int(np.count_nonzero(read_prediction(out, store.names[t], expected=n) == PRED_MOVING))
-                skipped += 1
-                bar.advance()
-            else:
-                if prepared is not None:
-                    prepared.result()  # raises what the thread raised
-                nxt = next(pending, None)
-                prepared = None if nxt is None else ahead.submit(detector.prepare, nxt)
-                ev = detector.evidence(t)
-                if finishing is not None:
-                    moving += finishing.result()
-                    bar.advance()
-                if overlap_safe():
-                    finishing = behind.submit(finish, ev)
-                else:
-                    finishing = None
-                    moving += finish(ev)
-                    bar.advance()
-            total += n
-        if finishing is not None:
-            moving += finishing.result()
+    with progress.task("segment (geometric)", total=len(scans)) as bar:
+        bar.advance(len(done_before))
+        rest = iter(todo)
+        # the first scan on all cores: it compiles the kernels and tells which threading layer numba runs
+        for t in itertools.islice(rest, 1):
+            moving += label(t)
             bar.advance()
-    return moving, total, skipped
+        if lanes > 1 and overlap_safe():
+            # one scan per core, each on one numba thread: no core waits at the end of a parallel loop for the
+            # other, and each scan's labels depend on its own inputs only (pairs refine the same way from either)
+            with ThreadPoolExecutor(lanes, initializer=one_thread) as pool:
+                running = {pool.submit(label, t) for t in itertools.islice(rest, lanes)}
+                while running:
+                    done, running = wait(running, return_when=FIRST_COMPLETED)
+                    for f in done:
+                        moving += f.result()  # raises what the lane raised
+                        bar.advance()
+                        running |= {pool.submit(label, t) for t in itertools.islice(rest, 1)}
+        for t in rest:  # one lane, or a threading layer that takes one parallel launch at a time
+            moving += label(t)
+            bar.advance()
+    return moving, total, len(done_before)
+
+
+def numba_threads() -> int:
+    """How many threads numba's parallel kernels use in this thread (the cores it was given)."""
+    import numba
+
+    return int(numba.get_num_threads())
 
 
 def one_thread() -> None:
@@ -127,8 +129,8 @@ def one_thread() -> None:
 
 
 def overlap_safe() -> bool:
-    """Whether numba's threading layer takes parallel kernels launched from two threads at once (OpenMP and TBB
-    do; the workqueue fallback aborts the process), known once a parallel kernel has run."""
+    """Whether numba's threading layer takes parallel kernels launched from several threads at once (OpenMP and
+    TBB do; the workqueue fallback aborts the process), known once a parallel kernel has run."""
     import numba
 
     try:

@@ -120,50 +120,59 @@ def test_fused_parallel_counts_equal_the_per_pair_states(sim_store):
         np.testing.assert_array_equal(fast_hit, ref_hit)
 
 
-def test_pairs_prepared_in_a_thread_give_the_same_labels(sim_store):
-    # segment refines the next scan's pose pairs in a thread while this scan's test runs (`prepare`); every
+def test_scans_detected_at_once_in_threads_give_the_same_labels(sim_store):
+    # segment runs one scan per core on one detector (lanes); its caches fill from either thread, and every
     # pair's pose depends on its two scans only, so the labels and probabilities equal a detector's on its own
     from concurrent.futures import ThreadPoolExecutor
 
     from sgmos_tools.detect import GeometricDetector
     from sgmos_tools.detect.params import neighbours
 
-    threaded, alone = GeometricDetector(sim_store), GeometricDetector(sim_store)
-    with ThreadPoolExecutor(1) as pool:
-        ahead = pool.submit(threaded.prepare, 13)
-        first = threaded.detect(12)
-        ahead.result()
-    assert all((min(13, j), max(13, j)) in threaded._pairs for j in neighbours(13, len(sim_store), threaded.params))
-    second = threaded.detect(13)
-    for got, ref in ((first, alone.detect(12)), (second, alone.detect(13))):
-        np.testing.assert_array_equal(got.mos, ref.mos)
-        np.testing.assert_array_equal(got.prob, ref.prob)
+    shared, alone = GeometricDetector(sim_store), GeometricDetector(sim_store)
+    with ThreadPoolExecutor(2) as pool:
+        got = list(pool.map(shared.detect, (12, 13)))
+    assert all((min(13, j), max(13, j)) in shared._pairs for j in neighbours(13, len(sim_store), shared.params))
+    for det, t in zip(got, (12, 13), strict=True):
+        ref = alone.detect(t)
+        np.testing.assert_array_equal(det.mos, ref.mos)
+        np.testing.assert_array_equal(det.prob, ref.prob)
 
 
-def test_pipelined_labels_equal_serial_ones_and_leave_numba_threads(sim_store, tmp_path, monkeypatch):
-    # segment overlaps three stages (read ahead + refine, test, finish in a thread whose radius searches use one
-    # numba thread); the files must be those of the serial path, and the main thread's numba thread count, which
-    # the test's speed depends on, must be left as it was on either path
+def test_lane_labels_equal_serial_ones_and_leave_numba_threads(sim_store, tmp_path, monkeypatch):
+    # segment labels one scan per core, each lane on one numba thread; the files must be those of the serial
+    # path, written from more than one lane, and the main thread's numba thread count, which the first scan's
+    # parallel test uses, must be left as it was on either path
+    import threading
+
     import numba
     import sgmos_tools.pipelines.segment_geometric as sg
     from sgmos_tools.pipelines.segment_geometric import geometric_meta, label_scans
 
-    from sgmos_tools.io.predictions import prepare_predictions_dir
+    from sgmos_tools.io.predictions import prepare_predictions_dir, write_prediction
 
+    writers: set[str] = set()
+
+    def recording_write(*args, **kwargs):
+        writers.add(threading.current_thread().name)
+        return write_prediction(*args, **kwargs)
+
+    monkeypatch.setattr(sg, "write_prediction", recording_write)
     before = numba.get_num_threads()
     outs = {}
-    for mode in ("pipelined", "serial"):
-        if mode == "serial":
-            monkeypatch.setattr(sg, "overlap_safe", lambda: False)
+    for mode, lanes in (("lanes", 3), ("serial", 1)):
+        monkeypatch.setattr(sg, "numba_threads", lambda n=lanes: n)
+        writers.clear()
         out = tmp_path / mode
         prepare_predictions_dir(out, geometric_meta(sim_store, sg.GeometricParams()), force=False)
-        label_scans(sim_store, out, {}, range(10, 15))
+        label_scans(sim_store, out, {}, range(10, 16))
         assert numba.get_num_threads() == before
+        lane_writers = writers - {threading.main_thread().name}
+        assert len(lane_writers) >= (2 if mode == "lanes" else 0) and (mode == "lanes" or not lane_writers)
         outs[mode] = out
     names = sorted(p.name for p in outs["serial"].iterdir() if p.suffix in (".label", ".npy"))
-    assert len(names) == 10  # five scans, labels and probabilities
+    assert len(names) == 12  # six scans, labels and probabilities
     for name in names:
-        assert (outs["pipelined"] / name).read_bytes() == (outs["serial"] / name).read_bytes(), name
+        assert (outs["lanes"] / name).read_bytes() == (outs["serial"] / name).read_bytes(), name
 
 
 def test_corrupt_pixels_file_is_refused_in_one_line(sim_store, tmp_path):

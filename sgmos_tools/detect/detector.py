@@ -84,9 +84,7 @@ class GeometricDetector:
         self._cache_size = max(cache, 1)
         self._pairs: OrderedDict[tuple[int, int], np.ndarray] = OrderedDict()  # (a, b), a < b -> refined T_b<-a
         self._samples: OrderedDict[int, np.ndarray] = OrderedDict()
-        self._inputs: OrderedDict[int, tuple[np.ndarray, ...]] = OrderedDict()  # read ahead by `prepare`
-        self._queries: OrderedDict[int, tuple[Any, ...]] = OrderedDict()  # stacked ahead by `prepare`
-        self._lock = threading.Lock()  # the caches may be filled by `prepare` in a thread beside `detect`
+        self._lock = threading.Lock()  # `detect` of several scans may run at once, in threads, on one detector
 
     def _cached(self, cache: OrderedDict, key: Any) -> Any:
         """An LRU cache's entry (None when missing), marked as just used."""
@@ -95,11 +93,6 @@ class GeometricDetector:
             if hit is not None:
                 cache.move_to_end(key)
             return hit
-
-    def _take(self, cache: OrderedDict, key: Any) -> Any:
-        """Remove and return an entry made ahead of its one use (None when missing)."""
-        with self._lock:
-            return cache.pop(key, None)
 
     def _keep(self, cache: OrderedDict, key: Any, value: Any, size: int) -> None:
         """Put an entry into an LRU cache of ``size`` entries, dropping the oldest beyond it."""
@@ -134,17 +127,6 @@ class GeometricDetector:
                                   normals, sensor)  # fmt: skip
             self._keep(self._pairs, (a, b), T_ba, 64 * self._cache_size)  # the oldest pairs of a long sequence go
         return T_ba if t == a else invert(T_ba)
-
-    def prepare(self, t: int) -> None:
-        """Read scan t's inputs and refine every pair its test needs, as `detect(t)` would first: run in a thread
-        beside `detect` of the scan before, it overlaps this single-threaded work with the parallel test (each
-        pair's pose is a function of its two scans only, and the inputs of scan t only, so the labels are the
-        same)."""
-        inputs = self._scan_inputs(t)
-        self._keep(self._inputs, t, inputs, 2)
-        if self.params.refine_poses:
-            self.sample(t, inputs)  # from what was just read, not read again for the pairs below
-        self._keep(self._queries, t, self._query_stack(t), 2)  # refines the pairs on the way
 
     def _scan_inputs(self, t: int) -> tuple[np.ndarray, ...]:
         """(xyz float64, row, col, range image, ranges, active mask, normal image, per-point normals) of scan t."""
@@ -223,8 +205,7 @@ class GeometricDetector:
     def counts(self, t: int, xyz: np.ndarray, normals: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, ...]:
         """(n_free, n_hit), each (len(vote_from), N): the FREE / HIT counts of `states` per vote band, computed in
         one parallel pass over all neighbouring scans (the fast path of `detect`)."""
-        stack = self._take(self._queries, t)
-        Ts, ranges, band_of, n_bands = stack if stack is not None else self._query_stack(t)
+        Ts, ranges, band_of, n_bands = self._query_stack(t)
         return count_states(xyz, normals, active, Ts, ranges, band_of, n_bands, self.store.sensor,
                             **self._test_kwargs(t))  # fmt: skip
 
@@ -268,10 +249,12 @@ class GeometricDetector:
         return self.decide(self.evidence(t))
 
     def evidence(self, t: int) -> Evidence:
-        """Scan t's points, normals and their FREE / HIT counts against every neighbour: the parallel part of
-        `detect`, which `decide` finishes on one thread (so that a pipeline can overlap the two of adjacent scans)."""
-        inputs = self._take(self._inputs, t)
-        xyz, row, col, image, r, active, normal_img, normals = inputs if inputs is not None else self._scan_inputs(t)
+        """Scan t's points, normals and their FREE / HIT counts against every neighbour: the test part of `detect`,
+        which `decide` finishes (vote and growth)."""
+        inputs = self._scan_inputs(t)
+        xyz, row, col, image, r, active, normal_img, normals = inputs
+        if self.params.refine_poses:
+            self.sample(t, inputs)  # from what was just read, for the pairs `counts` refines, not read again
         n_free_b, n_hit_b = self.counts(t, xyz, normals, active)
         return Evidence(t, xyz, row, col, image, r, active, normal_img, normals, n_free_b, n_hit_b)
 
