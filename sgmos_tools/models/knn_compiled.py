@@ -68,36 +68,38 @@ def _vote_kernel(
             out[i] = 1
             continue
         pr = point_range[i]
-        for a in range(size):
-            line = rng[r0 + a, c0 : c0 + size]
-            line_cls = pixel_cls[r0 + a, c0 : c0 + size]
-            for b in range(size):
-                j = a * size + b
-                v = pr if j == centre else line[b]
-                dist[j] = np.float32(abs(np.float32(v - pr))) * weight[j]
-                cls[j] = line_cls[b]
-                taken[j] = False
         for q in range(n_classes):
             counts[q] = 0.0
         if np.isfinite(pr):
             # the k smallest by (distance, window index), kept sorted while the window is read in index order:
-            # the same set as k argmin passes (no distance is NaN when the point's range is finite)
+            # the same set as k argmin passes (no distance is NaN when the point's range is finite); read in the
+            # loop that sorts, which no vectoriser takes, so this mostly scalar kernel carries no wide registers
             n = 0
-            for j in range(ss):
-                d = dist[j]
-                if n == k and not d < best_d[k - 1]:
-                    continue
-                p = n if n < k else k - 1
-                while p > 0 and d < best_d[p - 1]:
-                    best_d[p], best_j[p] = best_d[p - 1], best_j[p - 1]
-                    p -= 1
-                best_d[p], best_j[p] = d, j
-                if n < k:
-                    n += 1
+            j = 0
+            for a in range(size):
+                for b in range(size):
+                    v = pr if j == centre else rng[r0 + a, c0 + b]
+                    d = np.float32(abs(np.float32(v - pr))) * weight[j]
+                    if n < k or d < best_d[k - 1]:
+                        p = n if n < k else k - 1
+                        while p > 0 and d < best_d[p - 1]:
+                            best_d[p], best_j[p] = best_d[p - 1], best_j[p - 1]
+                            p -= 1
+                        best_d[p], best_j[p] = d, j
+                        if n < k:
+                            n += 1
+                    j += 1
             for q in range(k):
                 if np.isfinite(best_d[q]) and (cutoff <= 0 or best_d[q] <= cut):
-                    counts[cls[best_j[q]]] += 1.0
+                    counts[pixel_cls[r0 + best_j[q] // size, c0 + best_j[q] % size]] += 1.0
         else:
+            for a in range(size):
+                for b in range(size):
+                    j = a * size + b
+                    v = pr if j == centre else rng[r0 + a, c0 + b]
+                    dist[j] = np.float32(abs(np.float32(v - pr))) * weight[j]
+                    cls[j] = pixel_cls[r0 + a, c0 + b]
+                    taken[j] = False
             for _ in range(k):  # k smallest, ties to the lower window index (as k argmin passes)
                 m = -1
                 mv = np.float32(np.inf)
