@@ -56,7 +56,22 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=80)
     ap.add_argument("--sensor", default="hdl64")
     ap.add_argument("--net-frames", type=int, default=12, help="scans of the network arms (0: skip them)")
+    ap.add_argument(
+        "--no-warm-up",
+        dest="warm_up",
+        action="store_false",
+        help="time the first run after a change too (numba compiles its kernels in the stages)",
+    )
     a = ap.parse_args()
+    if a.warm_up:  # every stage once on four scans, untimed: kernels compile (or load from numba's cache) here
+        shutil.rmtree(a.work / "warm", ignore_errors=True)
+        small = make_sequence(a.work / "warm" / "raw", frames=4, sensor=a.sensor, seed=a.seed)
+        for poses in ("dataset", "kiss-icp"):
+            warm = preprocess_input(small, a.work / "warm" / poses, poses=poses, sensor=a.sensor)[0].store
+        segment_geometric(warm, a.work / "warm" / "pred", force=True)
+        build_map(warm, a.work / "warm" / "map.ply", drop_moving=True, labels="ground-truth", voxel=0.0)
+        evaluate_map(a.work / "warm" / "map.ply", warm)
+        shutil.rmtree(a.work / "warm")
     raw = make_sequence(a.work / "raw", frames=a.frames, sensor=a.sensor, seed=a.seed)
     rows: dict[str, dict[str, float]] = {}
 
