@@ -12,7 +12,13 @@ from typing import Any
 import numpy as np
 
 from sgmos_tools.errors import CheckpointError, ConfigError
-from sgmos_tools.io.predictions import is_predicted, prepare_predictions_dir, read_prediction, write_prediction
+from sgmos_tools.io.predictions import (
+    discard_partial_predictions,
+    is_predicted,
+    prepare_predictions_dir,
+    read_prediction,
+    write_prediction,
+)
 from sgmos_tools.labels import MOS_MOVING, PRED_MOVING
 from sgmos_tools.store import SequenceStore, open_store
 
@@ -139,6 +145,7 @@ def predict_scans(
     dev = resolve_device(device)
     model, _ = load_checkpoint(model_path, device=dev)
     moving = total = 0
+    discard_partial_predictions(out, (store.names[t] for t in scans))  # left by a killed try of this task
     with progress.task("segment (network)", total=len(scans)) as bar:
         for p in predict_store(model, store, scans, device=dev, batch=batch, workers=workers):
             write_prediction(out, store.names[p.t], p.mos, p.moving_prob if save_prob else None)

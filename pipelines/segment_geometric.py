@@ -17,7 +17,13 @@ from typing import Any
 import numpy as np
 
 from sgmos_tools.detect import GeometricDetector, GeometricParams
-from sgmos_tools.io.predictions import is_predicted, prepare_predictions_dir, read_prediction, write_prediction
+from sgmos_tools.io.predictions import (
+    discard_partial_predictions,
+    is_predicted,
+    prepare_predictions_dir,
+    read_prediction,
+    write_prediction,
+)
 from sgmos_tools.labels import PRED_MOVING
 from sgmos_tools.store import SequenceStore, open_store
 
@@ -71,6 +77,8 @@ def label_scans(
     scans = range(len(store)) if scans is None else scans
     gp = GeometricParams.from_kwargs(**params)
     todo = [t for t in scans if not is_predicted(out, store.names[t])]
+    # a lane killed while writing (a lost worker, a retried task) leaves a temporary; these scans are ours
+    discard_partial_predictions(out, (store.names[t] for t in todo))
     lanes = max(1, min(numba_threads(), len(todo)))
     # the range images of every scan within +-far of the lanes' scans are reused by the next ones: keep them all
     detector = GeometricDetector(store, gp, cache=2 * max(gp.far, gp.near) + 2 + lanes)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import contextlib
 import os
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import IO
 
@@ -38,6 +38,29 @@ def atomic_path(path: str | Path, suffix: str = ".tmp") -> Iterator[Path]:
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def discard_partial(folder: str | Path, names: Iterable[str], suffix: str = ".tmp") -> int:
+    """Remove the temporaries that an interrupted `atomic_path` left in ``folder`` for the files ``names``, and
+    return how many; a process killed while writing leaves its ``.NAME.XXXXXXXX.tmp`` behind. A resumed task
+    calls this for the files it is about to write, which no other task writes, so another task's live
+    temporaries are never touched."""
+    folder = Path(folder)
+    wanted = set(names)
+    if not wanted or not folder.is_dir():
+        return 0
+    removed = 0
+    with os.scandir(folder) as entries:
+        for entry in entries:
+            name = entry.name
+            if not (name.startswith(".") and name.endswith(suffix)):
+                continue
+            # mkstemp's random part has no dots: what is left before it is the final name
+            final = name[1 : len(name) - len(suffix)].rpartition(".")[0]
+            if final in wanted:
+                Path(entry.path).unlink(missing_ok=True)
+                removed += 1
+    return removed
 
 
 @contextlib.contextmanager

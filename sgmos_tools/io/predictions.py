@@ -7,6 +7,7 @@ predicted with different settings; each ``NNNNNN.label`` is written atomically, 
 from __future__ import annotations
 
 import json
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -14,7 +15,7 @@ import numpy as np
 
 from ..errors import StoreError
 from ..labels import MOS_MOVING, PRED_MOVING, PRED_STATIC
-from .atomic import atomic_save_npy, atomic_write_text
+from .atomic import atomic_save_npy, atomic_write_text, discard_partial
 from .kitti import read_label, write_label
 
 META = "meta.json"
@@ -53,6 +54,12 @@ def prediction_path(out: Path, name: str) -> Path:
 
 def is_predicted(out: Path, name: str) -> bool:
     return prediction_path(out, name).is_file()
+
+
+def discard_partial_predictions(out: Path, names: Iterable[str]) -> int:
+    """Remove what a task killed while writing left of the predictions of scans ``names`` (their temporaries),
+    before a resumed task writes them again; the number removed."""
+    return discard_partial(out, (f"{n}{ext}" for n in names for ext in (".label", ".prob.npy")))
 
 
 def write_prediction(out: Path, name: str, mos: np.ndarray, moving_prob: np.ndarray | None = None) -> None:
