@@ -36,6 +36,16 @@ def _pixel_classes(probs: np.ndarray, n_classes: int) -> np.ndarray:  # pragma: 
     return out
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _distance(
+    rng: np.ndarray, r0: int, c0: int, a: int, b: int, j: int, centre: int, pr: float, weight: np.ndarray
+) -> float:  # pragma: no cover - compiled
+    """The weighted range distance of window entry j = (a, b) of the padded image at (r0, c0), in the torch
+    form's float32 steps; the centre entry is the point itself (distance 0)."""
+    v = pr if j == centre else rng[r0 + a, c0 + b]
+    return np.float32(abs(np.float32(v - pr))) * weight[j]
+
+
 @numba.njit(cache=True, nogil=True)
 def _vote_kernel(
     rng: np.ndarray,
@@ -78,8 +88,7 @@ def _vote_kernel(
             j = 0
             for a in range(size):
                 for b in range(size):
-                    v = pr if j == centre else rng[r0 + a, c0 + b]
-                    d = np.float32(abs(np.float32(v - pr))) * weight[j]
+                    d = _distance(rng, r0, c0, a, b, j, centre, pr, weight)
                     if n < k or d < best_d[k - 1]:
                         p = n if n < k else k - 1
                         while p > 0 and d < best_d[p - 1]:
@@ -96,8 +105,7 @@ def _vote_kernel(
             for a in range(size):
                 for b in range(size):
                     j = a * size + b
-                    v = pr if j == centre else rng[r0 + a, c0 + b]
-                    dist[j] = np.float32(abs(np.float32(v - pr))) * weight[j]
+                    dist[j] = _distance(rng, r0, c0, a, b, j, centre, pr, weight)
                     cls[j] = pixel_cls[r0 + a, c0 + b]
                     taken[j] = False
             for _ in range(k):  # k smallest, ties to the lower window index (as k argmin passes)
