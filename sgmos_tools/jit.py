@@ -5,7 +5,8 @@ On a CPU with AVX-512, LLVM's tuning for it keeps loops at 256-bit vectors (olde
 runs about 20 % faster at 512 bits. Each element still goes through the same IEEE operations, because no kernel
 allows fast-math reassociation, so every output is bit-identical.
 
-A user's own ``NUMBA_CPU_NAME`` or ``NUMBA_CPU_FEATURES`` wins. ``SGMOS_VECTOR_BITS=256`` keeps LLVM's choice.
+A user's own ``NUMBA_CPU_NAME`` or ``NUMBA_CPU_FEATURES`` wins. ``SGMOS_VECTOR_BITS=256`` keeps LLVM's choice;
+512 is the default, and any other value is warned about and ignored.
 The setting only acts before numba's CPU code generator starts, so code numba built earlier in the process keeps
 its own width.
 """
@@ -13,6 +14,7 @@ its own width.
 from __future__ import annotations
 
 import os
+import warnings
 
 import numba
 from numba.core import config
@@ -30,8 +32,11 @@ def wide_vector_features(host_features: str) -> str | None:
     """
     if config.CPU_NAME is not None or config.CPU_FEATURES is not None:
         return None
-    if os.environ.get("SGMOS_VECTOR_BITS", "").strip() == "256":
+    bits = os.environ.get("SGMOS_VECTOR_BITS", "").strip()
+    if bits == "256":
         return None
+    if bits not in ("", "512"):
+        warnings.warn(f"SGMOS_VECTOR_BITS={bits!r} is neither 256 nor 512: ignored", stacklevel=2)
     if "+avx512f" not in host_features.split(","):
         return None
     return f"{host_features},{PREFER_256}"

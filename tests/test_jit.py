@@ -38,6 +38,16 @@ def test_user_overrides_and_the_opt_out_win(monkeypatch):
     assert wide_vector_features(AVX512) is None
 
 
+def test_an_unknown_width_is_warned_about_and_ignored(monkeypatch):
+    monkeypatch.setattr(config, "CPU_NAME", None)
+    monkeypatch.setattr(config, "CPU_FEATURES", None)
+    monkeypatch.setenv("SGMOS_VECTOR_BITS", "128")
+    with pytest.warns(UserWarning, match="SGMOS_VECTOR_BITS='128' is neither 256 nor 512"):
+        assert wide_vector_features(AVX512) == f"{AVX512},{PREFER_256}"
+    monkeypatch.setenv("SGMOS_VECTOR_BITS", "512")
+    assert wide_vector_features(AVX512) == f"{AVX512},{PREFER_256}"
+
+
 _PROBE = """
 import hashlib, json
 import numpy as np
