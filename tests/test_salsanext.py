@@ -142,3 +142,29 @@ def test_sgmos_input_layout_and_more_scans():
         model(ranges, T[:, :1])
     with pytest.raises(ValueError, match="ranges"):
         model(ranges[:, :2], T)
+
+
+def test_cpu_channels_last_layout_gives_the_channels_first_result(monkeypatch):
+    """On the CPU the network runs channels-last (faster convolutions); the scores are those of the channels-first
+    layout up to float rounding, returned channels-first, and gradients flow the same."""
+    from sgmos_tools.models import salsanext
+
+    torch.manual_seed(0)
+    net = SalsaNext(5, 4, width=4).eval()
+    x = torch.randn(1, 5, 32, 128)
+    assert salsanext.cpu_layout(x).is_contiguous(memory_format=torch.channels_last)
+    with torch.no_grad():
+        fast = net.forward_logits(x)
+        monkeypatch.setattr(salsanext, "cpu_layout", lambda t: t)
+        plain = net.forward_logits(x)
+    assert fast.is_contiguous() and fast.shape == plain.shape
+    torch.testing.assert_close(fast, plain, rtol=1e-5, atol=1e-5)
+    assert (fast.argmax(1) == plain.argmax(1)).float().mean() > 0.999
+    monkeypatch.undo()
+    w = x.clone().requires_grad_(True)
+    net.forward_logits(w).square().sum().backward()
+    g_fast = w.grad
+    monkeypatch.setattr(salsanext, "cpu_layout", lambda t: t)
+    w = x.clone().requires_grad_(True)
+    net.forward_logits(w).square().sum().backward()
+    torch.testing.assert_close(g_fast, w.grad, rtol=1e-4, atol=1e-4)
