@@ -25,7 +25,7 @@ from sgmos_tools.training.demo import demo_checkpoint
 from sgmos_tools.training.inference import predict_store
 from sgmos_tools.training.simdata import simulated_store
 
-ARMS = {  # (reuse_features, compiled_vote); (False, False) is the code path before either existed
+ARMS = {  # (reuse_features, compiled CPU forms of the kNN vote and ASA); (False, False): the path before either
     "recompute, torch vote (before)": (False, False),
     "reuse, torch vote": (True, False),
     "reuse, compiled vote (now)": (True, True),
@@ -42,7 +42,8 @@ def measure_arms(model: torch.nn.Module, store, *, repeats: int = 2, batch: int 
     for _ in range(repeats):
         for name, (reuse, compiled) in ARMS.items():
             t0, c0 = time.perf_counter(), time.process_time()
-            preds = list(predict_store(model, store, batch=batch, reuse_features=reuse, compiled_vote=compiled))
+            preds = list(predict_store(model, store, batch=batch, reuse_features=reuse, compiled_vote=compiled,
+                                       compiled_asa=compiled))  # fmt: skip
             wall[name] = min(wall.get(name, np.inf), (time.perf_counter() - t0) / len(store))
             cpu[name] = min(cpu.get(name, np.inf), (time.process_time() - c0) / len(store))
             labels[name] = [p.mos for p in preds]

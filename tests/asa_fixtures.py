@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
+import torch
 
 from sgmos_tools.sensors import Sensor
 
@@ -57,3 +59,38 @@ def ray_cast(sensor: Sensor, T_world_sensor: np.ndarray, car_x: float | None) ->
     keep = np.isfinite(best) & (best < sensor.max_range)
     pts = (d[keep] * best[keep, None]).astype(np.float32)
     return np.concatenate([pts, np.zeros((pts.shape[0], 1), np.float32)], 1), cls[keep]
+
+
+def kitti_images(kitti_seq: Path, sensor: Sensor) -> tuple[list[np.ndarray], np.ndarray]:
+    """Range images of the real KITTI frames 0-2 in ``sensor`` and their ground-truth poses (LiDAR frame)."""
+    from sgmos_tools import project
+    from sgmos_tools.io.kitti import calib_tr, camera_to_lidar, read_bin, read_calib, read_poses
+
+    tr = calib_tr(read_calib(kitti_seq / "calib.txt"))
+    poses = camera_to_lidar(read_poses(kitti_seq / "poses.txt"), tr)
+    images = [project(read_bin(kitti_seq / "velodyne" / f"{i:06d}.bin"), sensor).image for i in range(3)]
+    return images, poses
+
+
+def reference_targets(xyz: np.ndarray, valid: np.ndarray, T: np.ndarray, sensor: Sensor) -> np.ndarray:
+    """Slow obvious ASA targets: nearest range wins, exact ties to the lowest source pixel."""
+    from projection_reference import reference_rows_cols
+
+    p = xyz.reshape(3, -1).astype(np.float64)
+    x, y, z = (T[i, 0] * p[0] + T[i, 1] * p[1] + T[i, 2] * p[2] + T[i, 3] for i in range(3))
+    r, row, col, ok = reference_rows_cols(x, y, z, sensor)  # method.md's formula, written apart from the code
+    ok &= valid.reshape(-1)
+    target = (row * sensor.W + col).astype(np.int64)
+    out = np.full(p.shape[1], -1, dtype=np.int64)
+    taken: set[int] = set()
+    for s in np.lexsort((np.arange(p.shape[1]), r, target)):
+        if ok[s] and target[s] not in taken:
+            taken.add(int(target[s]))
+            out[s] = target[s]
+    return out
+
+
+def batch_inputs(images: list[np.ndarray], Ts: list[np.ndarray]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """(xyz, valid, T) tensors of ASA for a batch of previous range images and their transforms."""
+    img = torch.from_numpy(np.stack(images))
+    return img[:, 1:4], img[:, 0] > 0, torch.from_numpy(np.stack(Ts))

@@ -5,13 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from asa_fixtures import CAR, GROUND, WALL, pose, ray_cast
+from asa_fixtures import CAR, GROUND, WALL, batch_inputs, kitti_images, pose, ray_cast, reference_targets
 from network_fixtures import one_torch_thread  # noqa: F401 (autouse)
-from projection_reference import reference_rows_cols
 
 from sgmos_tools import get_sensor, project
 from sgmos_tools.geometry import relative_pose
-from sgmos_tools.io.kitti import calib_tr, camera_to_lidar, read_bin, read_calib, read_poses
 from sgmos_tools.models.asa import asa, asa_targets
 from sgmos_tools.sensors import Sensor
 
@@ -20,39 +18,15 @@ SMALL = get_sensor("hdl64-512")
 
 @pytest.fixture(scope="module")
 def kitti_pair(kitti_seq):
-    """Range images of frames 1 (previous) and 0 (current) at 64 x 512 and T_1^0 from the ground-truth poses."""
-    tr = calib_tr(read_calib(kitti_seq / "calib.txt"))
-    poses = camera_to_lidar(read_poses(kitti_seq / "poses.txt"), tr)
-    images = [project(read_bin(kitti_seq / "velodyne" / f"{i:06d}.bin"), SMALL).image for i in range(3)]
-    return images, poses
-
-
-def reference_targets(xyz: np.ndarray, valid: np.ndarray, T: np.ndarray, sensor: Sensor) -> np.ndarray:
-    """Slow obvious ASA targets: nearest range wins, exact ties to the lowest source pixel."""
-    p = xyz.reshape(3, -1).astype(np.float64)
-    x, y, z = (T[i, 0] * p[0] + T[i, 1] * p[1] + T[i, 2] * p[2] + T[i, 3] for i in range(3))
-    r, row, col, ok = reference_rows_cols(x, y, z, sensor)  # method.md's formula, written apart from the code
-    ok &= valid.reshape(-1)
-    target = (row * sensor.W + col).astype(np.int64)
-    out = np.full(p.shape[1], -1, dtype=np.int64)
-    taken: set[int] = set()
-    for s in np.lexsort((np.arange(p.shape[1]), r, target))[::1]:
-        if ok[s] and target[s] not in taken:
-            taken.add(int(target[s]))
-            out[s] = target[s]
-    return out
-
-
-def _batch(images: list[np.ndarray], Ts: list[np.ndarray]):
-    img = torch.from_numpy(np.stack(images))
-    return img[:, 1:4], img[:, 0] > 0, torch.from_numpy(np.stack(Ts))
+    """Range images of frames 0-2 at 64 x 512 and the ground-truth poses (asa_fixtures.kitti_images)."""
+    return kitti_images(kitti_seq, SMALL)
 
 
 def test_matches_reference_on_real_scans_batched(kitti_pair):
     images, poses = kitti_pair
     T10 = relative_pose(poses[0], poses[1])
     T21 = relative_pose(poses[1], poses[2])
-    xyz, valid, T = _batch([images[1], images[2]], [T10, T21])
+    xyz, valid, T = batch_inputs([images[1], images[2]], [T10, T21])
     got = asa_targets(xyz, valid, T, SMALL).numpy()
     for b, Tb in enumerate([T10, T21]):
         want = reference_targets(xyz[b].numpy(), valid[b].numpy(), Tb, SMALL)
@@ -65,7 +39,7 @@ def test_matches_reference_on_real_scans_batched(kitti_pair):
 
 def test_identity_pose_maps_every_pixel_onto_itself(kitti_pair):
     images, _ = kitti_pair
-    xyz, valid, _ = _batch([images[0]], [np.eye(4)])
+    xyz, valid, _ = batch_inputs([images[0]], [np.eye(4)])
     feats = torch.randn(1, 7, SMALL.H, SMALL.W)
     out, got = asa(feats, xyz, valid, torch.eye(4, dtype=torch.float64)[None], SMALL, return_mask=True)
     assert torch.equal(got, valid)
@@ -151,7 +125,7 @@ def test_moving_car_pixels_differ_static_car_pixels_do_not():
 
 def test_deterministic_over_runs_and_threads(kitti_pair):
     images, poses = kitti_pair
-    xyz, valid, T = _batch(
+    xyz, valid, T = batch_inputs(
         [images[1], images[2]], [relative_pose(poses[0], poses[1]), relative_pose(poses[0], poses[2])]
     )
     feats = torch.rand(2, 20, SMALL.H, SMALL.W, generator=torch.Generator().manual_seed(0))

@@ -6,6 +6,7 @@ vectors scattered onto the current grid. When several source pixels land on one 
 the sensor wins (a min-reduce on range, then a winner mask; exact range ties go to the lowest source pixel index
 by a second min-reduce), so every target pixel receives at most one source and the result does not depend on
 scatter order: identical between runs and devices. Pixels that receive nothing are 0.
+On the CPU the same association runs compiled by default (asa_compiled.py, tested equal).
 """
 
 from __future__ import annotations
@@ -27,6 +28,14 @@ def _transform(xyz: torch.Tensor, T: torch.Tensor) -> tuple[torch.Tensor, torch.
     return out[0], out[1], out[2]
 
 
+def _check_grid(xyz_prev: torch.Tensor, T_prev_to_cur: torch.Tensor, sensor: Sensor) -> None:
+    B, _, H, W = xyz_prev.shape
+    if sensor.H != H or sensor.W != W:
+        raise ValueError(f"range image is {H}x{W} but the sensor {sensor.name!r} is {sensor.H}x{sensor.W}")
+    if T_prev_to_cur.shape != (B, 4, 4):
+        raise ValueError(f"T_prev_to_cur must be ({B}, 4, 4), got {tuple(T_prev_to_cur.shape)}")
+
+
 def asa_targets(
     xyz_prev: torch.Tensor, valid_prev: torch.Tensor, T_prev_to_cur: torch.Tensor, sensor: Sensor
 ) -> torch.Tensor:
@@ -35,11 +44,8 @@ def asa_targets(
     xyz_prev (B, 3, H, W), valid_prev (B, H, W) bool, T (B, 4, 4) -> (B, H * W) long; the targets of one
     image are unique (collisions already resolved by nearest range, then lowest source index).
     """
+    _check_grid(xyz_prev, T_prev_to_cur, sensor)
     B, _, H, W = xyz_prev.shape
-    if sensor.H != H or sensor.W != W:
-        raise ValueError(f"range image is {H}x{W} but the sensor {sensor.name!r} is {sensor.H}x{sensor.W}")
-    if T_prev_to_cur.shape != (B, 4, 4):
-        raise ValueError(f"T_prev_to_cur must be ({B}, 4, 4), got {tuple(T_prev_to_cur.shape)}")
     n = H * W
     dev = xyz_prev.device
     x, y, z = _transform(xyz_prev.reshape(B, 3, n), T_prev_to_cur)
@@ -86,16 +92,27 @@ def asa(
     sensor: Sensor,
     *,
     return_mask: bool = False,
+    compiled: bool | None = None,
 ) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
     """F1->0: scatter the previous scan's (B, C, H, W) features onto the current grid (zeros where nothing lands).
 
     xyz_prev (B, 3, H, W) the x, y, z channels of the previous range image, valid_prev (B, H, W) bool its non-empty
     pixels, T_prev_to_cur (B, 4, 4) = T_1^0. With ``return_mask`` also the (B, H, W) bool of pixels that received.
+    ``compiled``: the compiled CPU form (None: on CPU float32 / float64 tensors; False: always this torch form).
     """
     if features_prev.shape[0] != xyz_prev.shape[0] or features_prev.shape[2:] != xyz_prev.shape[2:]:
         raise ValueError(
             f"features {tuple(features_prev.shape)} and xyz {tuple(xyz_prev.shape)} must share batch and grid"
         )
-    targets = asa_targets(xyz_prev, valid_prev, T_prev_to_cur, sensor)
-    moved, got = scatter_to_grid(features_prev, targets)
+    if compiled is None:
+        compiled = all(t.device.type == "cpu" and t.dtype in (torch.float32, torch.float64)
+                       for t in (features_prev, xyz_prev))  # fmt: skip
+    if compiled:
+        from .asa_compiled import asa_compiled
+
+        _check_grid(xyz_prev, T_prev_to_cur, sensor)
+        moved, got = asa_compiled(features_prev, xyz_prev, valid_prev, T_prev_to_cur, sensor)
+    else:
+        targets = asa_targets(xyz_prev, valid_prev, T_prev_to_cur, sensor)
+        moved, got = scatter_to_grid(features_prev, targets)
     return (moved, got) if return_mask else moved

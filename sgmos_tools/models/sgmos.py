@@ -80,6 +80,7 @@ class SGMOS(nn.Module):
         self.register_buffer("stds", torch.tensor(sensor.stds, dtype=torch.float32).view(1, 5, 1, 1))
         self.freeze_semantic = False
         self.set_semantic_frozen(freeze_semantic)
+        self.compiled_asa: bool | None = None  # ASA's compiled CPU form where it applies (asa.asa); not a weight
 
     def config(self) -> dict[str, Any]:
         """What it takes to rebuild this network (stored in checkpoints)."""
@@ -143,7 +144,8 @@ class SGMOS(nn.Module):
 
     def _moved(self, feats: torch.Tensor, ranges: torch.Tensor, rel_poses: torch.Tensor, k: int) -> torch.Tensor:
         prev = ranges[:, k]
-        return asa(feats[:, k], prev[:, 1:4], prev[:, 0] > 0, rel_poses[:, k - 1], self.sensor)  # type: ignore[return-value]
+        return asa(feats[:, k], prev[:, 1:4], prev[:, 0] > 0, rel_poses[:, k - 1], self.sensor,
+                   compiled=self.compiled_asa)  # type: ignore[return-value]  # fmt: skip
 
     @property
     def uses_features(self) -> bool:

@@ -139,14 +139,15 @@ def predict_store(
     reuse_features: bool = True,
     use_cache: bool = True,
     compiled_vote: bool = True,
+    compiled_asa: bool = True,
 ) -> Iterator[PointPrediction]:
     """Yield the per-point prediction of each chosen scan (all by default), in order, in batches of ``batch``.
 
     With ``reuse_features`` each scan's semantic features are computed once and reused by the later scans that
     take it as a previous scan (for consecutive scans about 1 / n_scans of the semantic work). With ``use_cache``
     a variant with residual inputs reads them from the store's cache when it covers them (same numbers).
-    ``compiled_vote``: the kNN vote's compiled CPU form (same classes; False: the torch form, the path before it
-    existed).
+    ``compiled_vote`` / ``compiled_asa``: the compiled CPU forms of the kNN vote and of ASA (same classes, same
+    features; False: the torch forms, the path before they existed).
     """
     device = torch.device(device)
     n_scans = int(getattr(model, "n_scans", 2))
@@ -159,8 +160,10 @@ def predict_store(
         num_workers=workers,
         pin_memory=device.type == "cuda",
     )
-    was_training = model.training
+    was_training, was_compiled = model.training, getattr(model, "compiled_asa", None)
     model.eval()
+    if hasattr(model, "compiled_asa"):
+        model.compiled_asa = None if compiled_asa else False
     cache = FeatureCache(model, n_scans) if reuse_features and getattr(model, "uses_features", False) else None
     try:
         for ts, ranges, poses, scans, res in loader:
@@ -176,3 +179,5 @@ def predict_store(
                 yield PointPrediction(t, mos, prob)
     finally:
         model.train(was_training)
+        if hasattr(model, "compiled_asa"):
+            model.compiled_asa = was_compiled
