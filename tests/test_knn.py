@@ -159,3 +159,34 @@ def test_compiled_vote_equals_the_torch_vote_and_the_reference(seed):
                                       vote(rimg, pred, bad, rows, cols, **kw))  # fmt: skip
     with pytest.raises(ValueError, match="outside"):
         knn_vote_compiled(rimg, probs, pr, np.full(n, H), cols)
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_compiled_vote_in_one_class_windows_equals_the_torch_vote_and_the_reference(seed):
+    """Class blocks as a network draws them: most windows hold one class (the compiled kernel's short path), the
+    block edges mix classes; class-0 blocks, empty pixels and far points included."""
+    from sgmos_tools.models.knn_compiled import knn_vote_compiled
+
+    rng = np.random.default_rng(20 + seed)
+    rimg = rng.uniform(2, 30, (H, W)).astype(np.float32)
+    rimg[rng.random((H, W)) < 0.15] = -1
+    blocks = rng.integers(0, 3, (H // 8, W // 16))
+    blocks[0, 0] = 0
+    pred = np.kron(blocks, np.ones((8, 16), dtype=np.int64))
+    probs = np.stack([(pred == q).astype(np.float32) for q in range(3)])
+    n = 800
+    rows, cols = rng.integers(0, H, n), rng.integers(0, W, n)
+    rows[:4] = -1
+    pr = np.where(rimg[rows, cols] > 0, rimg[rows, cols], 5.0) + rng.normal(0, 2.0, n).astype(np.float32)
+    pr = pr.astype(np.float32)
+    pr[4:8] = 1e6  # far from every neighbour: only the centre entry is within the cutoff
+    one_class = []  # windows of one class, written out here (rows off the image count as class 0)
+    for r, c in zip(rows[4:], cols[4:], strict=True):
+        cls = {int(pred[rr, (c + dc) % W]) if 0 <= rr < H else 0 for rr in range(r - 2, r + 3) for dc in range(-2, 3)}
+        one_class.append(len(cls) == 1)
+    zero_ones = [o and pred[r, c] == 0 for r, c, o in zip(rows[4:], cols[4:], one_class, strict=True)]
+    assert np.mean(one_class) > 0.3 and any(zero_ones)
+    for kw in ({}, {"cutoff": 0.0}, {"k": 3, "cutoff": 0.01}):
+        got = knn_vote_compiled(rimg, probs, pr, rows, cols, **kw)
+        np.testing.assert_array_equal(got, vote(rimg, pred, pr, rows, cols, **kw))
+        np.testing.assert_array_equal(got, reference(rimg, pred, pr, rows, cols, **kw))

@@ -1,6 +1,8 @@
 """The kNN vote of `knn.knn_vote` compiled for the CPU (numba): the same per-point rule without the (N, S * S)
 torch tensors and k argmin passes, for `segment --model` on a CPU where the vote weighs as much as the model.
 
+A point whose whole window holds one class takes that class (at least 1) without the selection: the centre entry
+(distance 0) is always among the k smallest and within the cutoff, and every vote goes to that class.
 Tested equal to the torch form (tests/test_knn.py); the float32 steps are those of the torch form (range minus
 point range, absolute value, times the float32 window weight), so the distances and hence the votes are the same.
 """
@@ -46,6 +48,17 @@ def _distance(
     return np.float32(abs(np.float32(v - pr))) * weight[j]
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _one_class(pixel_cls: np.ndarray, r0: int, c0: int, size: int) -> bool:  # pragma: no cover - compiled
+    """Whether the whole window of the padded class image at (r0, c0) holds one class."""
+    first = pixel_cls[r0, c0]
+    same = True
+    for a in range(size):
+        for b in range(size):
+            same &= pixel_cls[r0 + a, c0 + b] == first
+    return same
+
+
 @numba.njit(cache=True, nogil=True)
 def _vote_kernel(
     rng: np.ndarray,
@@ -80,6 +93,11 @@ def _vote_kernel(
         pr = point_range[i]
         for q in range(n_classes):
             counts[q] = 0.0
+        if np.isfinite(pr) and _one_class(pixel_cls, r0, c0, size):
+            # every window pixel has the centre's class: the centre entry (distance 0, always among the k
+            # smallest, within any cutoff) votes for it and so does every other vote; class 0 never wins
+            out[i] = max(pixel_cls[r0 + half, c0 + half], 1)
+            continue
         if np.isfinite(pr):
             # the k smallest by (distance, window index), kept sorted while the window is read in index order:
             # the same set as k argmin passes (no distance is NaN when the point's range is finite); read in the
