@@ -168,3 +168,22 @@ def test_cpu_channels_last_layout_gives_the_channels_first_result(monkeypatch):
     w = x.clone().requires_grad_(True)
     net.forward_logits(w).square().sum().backward()
     torch.testing.assert_close(g_fast, w.grad, rtol=1e-4, atol=1e-4)
+
+
+def test_in_place_activations_give_the_same_scores_and_gradients():
+    torch.manual_seed(1)
+    net = SalsaNext(5, 3, width=4).train()
+    x = torch.randn(2, 5, 32, 64)
+    acts = [m for m in net.modules() if isinstance(m, nn.LeakyReLU)]
+    assert acts and all(a.inplace and a.negative_slope == 0.01 for a in acts)
+    out = []
+    for inplace in (True, False):
+        for a in acts:
+            a.inplace = inplace
+        torch.manual_seed(2)  # the same dropout masks
+        net.zero_grad()
+        y = net.forward_logits(x)
+        y.square().mean().backward()
+        out.append((y.detach(), [p.grad.clone() for p in net.parameters()]))
+    assert torch.equal(out[0][0], out[1][0])
+    assert all(torch.equal(a, b) for a, b in zip(out[0][1], out[1][1], strict=True))

@@ -1,8 +1,10 @@
 """SalsaNext (Cortinhal et al. 2020) as published, parameterised by input channels, classes and width.
 
 method.md section 4. A unit is conv (with bias) -> LeakyReLU(0.01) -> BatchNorm2d; the network ends with a softmax
-over classes. Module and layer names follow the published code (downCntx, resBlock1, upBlock1, logits; inside the
-blocks conv1.., act1.., bn1.., dropout, pool, dropout1..3), so released SalsaNext state_dicts load unchanged.
+over classes. Every LeakyReLU acts in place on its convolution's output, which nothing else reads (the same
+numbers, one allocation and pass fewer). Module and layer names follow the published code (downCntx, resBlock1,
+upBlock1, logits; inside the blocks conv1.., act1.., bn1.., dropout, pool, dropout1..3), so released SalsaNext
+state_dicts load unchanged.
 """
 
 from __future__ import annotations
@@ -31,12 +33,12 @@ class ResContextBlock(nn.Module):
     def __init__(self, in_filters: int, out_filters: int) -> None:
         super().__init__()
         self.conv1 = _conv(in_filters, out_filters, 1)
-        self.act1 = nn.LeakyReLU()
+        self.act1 = nn.LeakyReLU(inplace=True)
         self.conv2 = _conv(out_filters, out_filters, 3, padding=1)
-        self.act2 = nn.LeakyReLU()
+        self.act2 = nn.LeakyReLU(inplace=True)
         self.bn1 = nn.BatchNorm2d(out_filters)
         self.conv3 = _conv(out_filters, out_filters, 3, dilation=2, padding=2)
-        self.act3 = nn.LeakyReLU()
+        self.act3 = nn.LeakyReLU(inplace=True)
         self.bn2 = nn.BatchNorm2d(out_filters)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -57,18 +59,18 @@ class ResBlock(nn.Module):
         self.pooling = pooling
         self.drop_out = drop_out
         self.conv1 = _conv(in_filters, out_filters, 1)
-        self.act1 = nn.LeakyReLU()
+        self.act1 = nn.LeakyReLU(inplace=True)
         self.conv2 = _conv(in_filters, out_filters, 3, padding=1)
-        self.act2 = nn.LeakyReLU()
+        self.act2 = nn.LeakyReLU(inplace=True)
         self.bn1 = nn.BatchNorm2d(out_filters)
         self.conv3 = _conv(out_filters, out_filters, 3, dilation=2, padding=2)
-        self.act3 = nn.LeakyReLU()
+        self.act3 = nn.LeakyReLU(inplace=True)
         self.bn2 = nn.BatchNorm2d(out_filters)
         self.conv4 = _conv(out_filters, out_filters, 2, dilation=2, padding=1)
-        self.act4 = nn.LeakyReLU()
+        self.act4 = nn.LeakyReLU(inplace=True)
         self.bn3 = nn.BatchNorm2d(out_filters)
         self.conv5 = _conv(3 * out_filters, out_filters, 1)
-        self.act5 = nn.LeakyReLU()
+        self.act5 = nn.LeakyReLU(inplace=True)
         self.bn4 = nn.BatchNorm2d(out_filters)
         self.dropout = nn.Dropout2d(p=DROPOUT)
         if pooling:
@@ -97,16 +99,16 @@ class UpBlock(nn.Module):
         self.dropout1 = nn.Dropout2d(p=DROPOUT)
         self.dropout2 = nn.Dropout2d(p=DROPOUT)
         self.conv1 = _conv(in_filters // 4 + 2 * out_filters, out_filters, 3, padding=1)
-        self.act1 = nn.LeakyReLU()
+        self.act1 = nn.LeakyReLU(inplace=True)
         self.bn1 = nn.BatchNorm2d(out_filters)
         self.conv2 = _conv(out_filters, out_filters, 3, dilation=2, padding=2)
-        self.act2 = nn.LeakyReLU()
+        self.act2 = nn.LeakyReLU(inplace=True)
         self.bn2 = nn.BatchNorm2d(out_filters)
         self.conv3 = _conv(out_filters, out_filters, 2, dilation=2, padding=1)
-        self.act3 = nn.LeakyReLU()
+        self.act3 = nn.LeakyReLU(inplace=True)
         self.bn3 = nn.BatchNorm2d(out_filters)
         self.conv4 = _conv(3 * out_filters, out_filters, 1)
-        self.act4 = nn.LeakyReLU()
+        self.act4 = nn.LeakyReLU(inplace=True)
         self.bn4 = nn.BatchNorm2d(out_filters)
         self.dropout3 = nn.Dropout2d(p=DROPOUT)
 
