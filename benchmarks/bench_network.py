@@ -28,6 +28,7 @@ from sgmos_tools.geometry import relative_pose
 from sgmos_tools.io.kitti import calib_tr, camera_to_lidar, read_bin, read_calib, read_poses
 from sgmos_tools.models.asa import asa, asa_targets
 from sgmos_tools.models.knn import knn_vote
+from sgmos_tools.models.knn_compiled import knn_vote_compiled
 from sgmos_tools.models.sgmos import SGMOS
 from sgmos_tools.projection.spherical import numpy_pixel
 from sgmos_tools.sensors import Sensor
@@ -90,6 +91,11 @@ def bench_size(W: int, device: torch.device, warmup: int, repeats: int, width: i
         prev = ranges[:, 1]
         valid = prev[:, 0] > 0
         out["asa_ms"] = timed(lambda: asa(feats[:, 1], prev[:, 1:4], valid, rel[:, 0], sensor), device, warmup, repeats)
+        if device.type == "cpu":  # the default above is the compiled form there; the torch form beside it
+            f1, xyz1, T = feats[:, 1], prev[:, 1:4], rel[:, 0]
+            out["asa_torch_ms"] = timed(
+                lambda: asa(f1, xyz1, valid, T, sensor, compiled=False), device, warmup, repeats
+            )
         mos_in = model.mos_input(ranges, rel)
         out["mos_ms"] = timed(lambda: model.mos(mos_in), device, warmup, repeats)
         probs = model(ranges, rel)
@@ -99,6 +105,9 @@ def bench_size(W: int, device: torch.device, warmup: int, repeats: int, width: i
         pr = torch.from_numpy(np.linalg.norm(pts[0][:, :3].astype(np.float64), axis=1).astype(np.float32)).to(device)
         rimg = ranges[0, 0, 0]
         out["knn_ms"] = timed(lambda: knn_vote(rimg, pred, pr, row, col), device, warmup, repeats)
+        if device.type == "cpu":  # the compiled vote segment uses on a CPU
+            args = (rimg.numpy(), probs[0].numpy(), pr.numpy(), row.numpy(), col.numpy())
+            out["knn_compiled_ms"] = timed(lambda: knn_vote_compiled(*args), device, warmup, repeats)
         out["network_total_ms"] = timed(lambda: model(ranges, rel), device, max(1, warmup // 2), repeats)
         if device.type != "cpu":  # the determinism claim: the device gives the CPU's ASA targets and kNN votes
             on_dev = asa_targets(prev[:, 1:4], valid, rel[:, 0], sensor).cpu()
@@ -132,7 +141,9 @@ def main() -> None:
         for r in rows:
             print(json.dumps(r))
         return
-    keys = ["semantic_ms", "asa_ms", "mos_ms", "knn_ms", "network_total_ms", "lmnet_residual_numpy_ms"]
+    keys = ["semantic_ms", "asa_ms", "asa_torch_ms", "mos_ms", "knn_ms", "knn_compiled_ms", "network_total_ms",
+            "lmnet_residual_numpy_ms"]  # fmt: skip
+    keys = [k for k in keys if all(k in r for r in rows)]  # the torch / compiled pairs exist on the CPU only
     head = f"device {device}, {args.threads} threads, width {args.net_width}, {args.repeats} runs"
     print(head + " (ms: best wall / median wall / best process CPU)")
     print("| image | " + " | ".join(k.removesuffix("_ms") for k in keys) + " | load |")

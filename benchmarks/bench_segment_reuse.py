@@ -2,8 +2,9 @@
 
 Three arms run `training.inference.predict_store` (the code path of `segment --model`) over the same store, one
 after the other and repeated (``--repeats``, alternating), on one torch thread; the figure is the best pass of each:
-recompute with the torch kNN vote (the path before reuse and the compiled vote), reuse with the torch vote, reuse
-with the compiled vote (today's default on a CPU). The labels of all three must be identical.
+recompute with the torch forms of the kNN vote and ASA (the path before reuse and the compiled forms), reuse with
+the torch forms, reuse with the compiled forms (today's default on a CPU). The labels of all three must be
+identical. ``--batch`` 4 is `segment`'s default.
 
     python benchmarks/bench_segment_reuse.py --store out/bench-reuse --seed 41 --frames 12            # demo model
     python benchmarks/bench_segment_reuse.py --store out/bench-reuse --seed 41 --frames 12 --width 32 --sensor hdl64
@@ -26,9 +27,9 @@ from sgmos_tools.training.inference import predict_store
 from sgmos_tools.training.simdata import simulated_store
 
 ARMS = {  # (reuse_features, compiled CPU forms of the kNN vote and ASA); (False, False): the path before either
-    "recompute, torch vote (before)": (False, False),
-    "reuse, torch vote": (True, False),
-    "reuse, compiled vote (now)": (True, True),
+    "recompute, torch forms (before)": (False, False),
+    "reuse, torch forms": (True, False),
+    "reuse, compiled forms (now)": (True, True),
 }
 
 
@@ -47,7 +48,7 @@ def measure_arms(model: torch.nn.Module, store, *, repeats: int = 2, batch: int 
             wall[name] = min(wall.get(name, np.inf), (time.perf_counter() - t0) / len(store))
             cpu[name] = min(cpu.get(name, np.inf), (time.process_time() - c0) / len(store))
             labels[name] = [p.mos for p in preds]
-    base = labels["recompute, torch vote (before)"]
+    base = labels["recompute, torch forms (before)"]
     same = all(all(np.array_equal(x, y) for x, y in zip(base, v, strict=True)) for v in labels.values())
     before, reuse_only, now = ARMS
     return {

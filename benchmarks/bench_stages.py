@@ -5,10 +5,11 @@ scans), in this process, one after the other: preprocess with dataset poses (no 
 ``--drift --drift-uncorrected`` (the former default: two KISS-ICP runs), with ``--poses kiss-icp`` (one run);
 geometric segment on the KISS-ICP store; build-map ``--voxel 0`` from the ground truth and evaluate-map on it;
 then network segment with the demo checkpoint on ``--net-frames`` scans of the same seed at its sensor (64 x 512,
-one torch thread): the old path (recompute, torch kNN vote) against feature reuse and the compiled vote
-(bench_segment_reuse.measure_arms). Wall and process CPU seconds (all threads) per stage, and the CPU seconds the
-hypervisor stole from the machine meanwhile (``steal_s``: where it is large, the host was busy and the stage's wall
-time is not comparable); every output is written afresh in ``--work``.
+one torch thread, at batch 1 and at segment's default batch 4): the old path (recompute, torch forms of the kNN
+vote and ASA) against feature reuse and the compiled forms (bench_segment_reuse.measure_arms). Wall and process
+CPU seconds (all threads) per stage, and the CPU seconds the hypervisor stole from the machine meanwhile
+(``steal_s``: where it is large, the host was busy and the stage's wall time is not comparable); every output is
+written afresh in ``--work``.
 
     python benchmarks/bench_stages.py --work out/bench-stages --seed 31 --frames 80
 """
@@ -56,6 +57,8 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=80)
     ap.add_argument("--sensor", default="hdl64")
     ap.add_argument("--net-frames", type=int, default=12, help="scans of the network arms (0: skip them)")
+    ap.add_argument("--net-batches", type=int, nargs="+", default=[1, 4],
+                    help="network batch sizes to time the arms at (4: segment's default)")  # fmt: skip
     ap.add_argument(
         "--no-warm-up",
         dest="warm_up",
@@ -122,8 +125,9 @@ def main() -> None:
         torch.set_num_threads(1)
         model, _ = load_checkpoint(demo_checkpoint())
         net_store = simulated_store(fresh(a.work / "net"), seed=a.seed, frames=a.net_frames, sensor="hdl64-512")
-        net = measure_arms(model, net_store, repeats=2)
-        print("network segment", net, flush=True)
+        for batch in a.net_batches:
+            net[f"batch {batch}"] = measure_arms(model, net_store, repeats=2, batch=batch)
+            print(f"network segment, batch {batch}", net[f"batch {batch}"], flush=True)
     load = os.getloadavg()
     print(json.dumps({"seed": a.seed, "frames": a.frames, "sensor": a.sensor, "stages": rows, "ratios": ratios,
                       "map_SA_DA": [scores["SA"], scores["DA"]], "network_segment": net, "loadavg_end": load},
