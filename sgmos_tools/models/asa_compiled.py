@@ -24,12 +24,16 @@ NEAR_EDGE = -2  # target marker of a source the vectorised pass leaves to libm
 
 
 @numba.njit(cache=True, nogil=True, inline="always", error_model="numpy")
-def _moved(xyz: np.ndarray, i: int, T: np.ndarray, k: int) -> float:  # pragma: no cover - compiled
-    """Coordinate k of source pixel i after T, in the torch form's float64 steps; ``xyz`` flat (3 * n,), so the
-    three reads have constant strides and LLVM vectorises the loops over i."""
+def _moved(xyz: np.ndarray, i: int, T: np.ndarray) -> tuple[float, float, float]:  # pragma: no cover - compiled
+    """Source pixel i after T, in the torch form's float64 steps; ``xyz`` flat (3 * n,), so the three reads have
+    constant strides and LLVM vectorises the loops over i."""
     n = xyz.shape[0] // 3
     x, y, z = np.float64(xyz[i]), np.float64(xyz[n + i]), np.float64(xyz[2 * n + i])
-    return T[k, 0] * x + T[k, 1] * y + T[k, 2] * z + T[k, 3]
+    return (
+        T[0, 0] * x + T[0, 1] * y + T[0, 2] * z + T[0, 3],
+        T[1, 0] * x + T[1, 1] * y + T[1, 2] * z + T[1, 3],
+        T[2, 0] * x + T[2, 1] * y + T[2, 2] * z + T[2, 3],
+    )
 
 
 @numba.njit(cache=True, nogil=True, inline="always", error_model="numpy")
@@ -41,58 +45,33 @@ def _keep(best: np.ndarray, source_of: np.ndarray, t: int, r: float, i: int) -> 
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _pixels_uniform(
-    xyz: np.ndarray,
-    valid: np.ndarray,
-    T: np.ndarray,
-    fov_up: float,
-    fov_down: float,
-    H: int,
-    W: int,
-    min_range: float,
-    max_range: float,
-    rng: np.ndarray,
-    target: np.ndarray,
-) -> None:  # pragma: no cover - compiled
-    """Vectorised pass: range and flat target pixel of every source (-1: none; NEAR_EDGE: left to libm)."""
-    for i in range(H * W):
-        r, v, u, ok = fast_uv(_moved(xyz, i, T, 0), _moved(xyz, i, T, 1), _moved(xyz, i, T, 2),
-                              fov_up, fov_down, H, W, min_range, max_range)  # fmt: skip
-        row, col, near = floor_uv(v, u, H, W)
-        rng[i] = r
-        target[i] = (NEAR_EDGE if near else row * W + col) if ok & valid[i] else -1
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _sources_uniform(
-    xyz: np.ndarray,
-    valid: np.ndarray,
-    T: np.ndarray,
-    fov_up: float,
-    fov_down: float,
-    H: int,
-    W: int,
-    min_range: float,
-    max_range: float,
-    source_of: np.ndarray,
+    xyz: np.ndarray, valid: np.ndarray, T: np.ndarray, grid: tuple, source_of: np.ndarray
 ) -> None:  # pragma: no cover - compiled
-    """source_of[target] = the winning source pixel of each target pixel (-1: none), uniform projection; a source
-    within a hair of a pixel edge is projected again with libm, so every target is the formula's (as in
+    """source_of[target] = the winning source pixel of each target pixel (-1: none) in the uniform projection;
+    grid = (fov_up, fov_down, H, W, min_range, max_range). A vectorised pass projects every source; one within a
+    hair of a pixel edge is projected again with libm, so every target is the formula's (as in
     projection/numba_kernel.py)."""
+    up, down, H, W, lo, hi = grid
     n = H * W
     rng = np.empty(n, dtype=np.float64)
     target = np.empty(n, dtype=np.int64)
-    _pixels_uniform(xyz, valid, T, fov_up, fov_down, H, W, min_range, max_range, rng, target)
+    for i in range(n):
+        x, y, z = _moved(xyz, i, T)
+        r, v, u, ok = fast_uv(x, y, z, up, down, H, W, lo, hi)
+        row, col, near = floor_uv(v, u, H, W)
+        rng[i] = r
+        target[i] = (NEAR_EDGE if near else row * W + col) if ok & valid[i] else -1
     best = np.full(n, np.inf)
     source_of[:] = -1
     for i in range(n):
         t = target[i]
         if t == NEAR_EDGE:
-            r, row, col, ok = pixel_libm(_moved(xyz, i, T, 0), _moved(xyz, i, T, 1), _moved(xyz, i, T, 2),
-                                         fov_up, fov_down, H, W, min_range, max_range)  # fmt: skip
+            x, y, z = _moved(xyz, i, T)
+            r, row_f, col_f, ok = pixel_libm(x, y, z, up, down, H, W, lo, hi)
             if not ok:
                 continue
-            t = int(row) * W + int(col)
+            t = int(row_f) * W + int(col_f)
             rng[i] = r
         if t >= 0:
             _keep(best, source_of, t, rng[i], i)
@@ -100,32 +79,21 @@ def _sources_uniform(
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _sources_beams(
-    xyz: np.ndarray,
-    valid: np.ndarray,
-    T: np.ndarray,
-    boundaries: np.ndarray,
-    azimuth: np.ndarray,
-    shift: np.ndarray,
-    ring_to_row: np.ndarray,
-    beam_origin: float,
-    lidar_z: float,
-    H: int,
-    W: int,
-    min_range: float,
-    max_range: float,
-    source_of: np.ndarray,
+    xyz: np.ndarray, valid: np.ndarray, T: np.ndarray, tables: tuple, grid: tuple, source_of: np.ndarray
 ) -> None:  # pragma: no cover - compiled
-    """As `_sources_uniform` in a sensor's beam projection (no ring: the beam by elevation)."""
+    """As `_sources_uniform` in a sensor's beam projection (no ring: the beam by elevation); tables as
+    `projection.beams.table_args`, grid = (H, W, min_range, max_range)."""
+    boundaries, azimuth, shift, ring_to_row, origin, lidar_z = tables
+    H, W, lo, hi = grid
     best = np.full(H * W, np.inf)
     source_of[:] = -1
     for i in range(H * W):
-        if not valid[i]:
-            continue
-        r, row, col, ok = _beam_pixel(_moved(xyz, i, T, 0), _moved(xyz, i, T, 1), _moved(xyz, i, T, 2), -1.0,
-                                      boundaries, azimuth, shift, ring_to_row, beam_origin, lidar_z,
-                                      H, W, min_range, max_range)  # fmt: skip
-        if ok:
-            _keep(best, source_of, int(row) * W + int(col), r, i)
+        if valid[i]:
+            x, y, z = _moved(xyz, i, T)
+            r, row, col, ok = _beam_pixel(x, y, z, -1.0, boundaries, azimuth, shift, ring_to_row, origin, lidar_z,
+                                          H, W, lo, hi)  # fmt: skip
+            if ok:
+                _keep(best, source_of, int(row) * W + int(col), r, i)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -151,9 +119,9 @@ def asa_sources(
     for b in range(B):
         x, v, Tb = np.ascontiguousarray(xyz[b]), np.ascontiguousarray(valid[b]), np.ascontiguousarray(T[b])
         if sensor.projection == "uniform":
-            _sources_uniform(x, v, Tb, sensor.fov_up_rad, sensor.fov_down_rad, H, W, lo, hi, out[b])
+            _sources_uniform(x, v, Tb, (sensor.fov_up_rad, sensor.fov_down_rad, H, W, lo, hi), out[b])
         else:
-            _sources_beams(x, v, Tb, *table_args(sensor), H, W, lo, hi, out[b])
+            _sources_beams(x, v, Tb, table_args(sensor), (H, W, lo, hi), out[b])
     return out
 
 
