@@ -67,9 +67,27 @@ def _block_of(key: np.int64) -> np.int64:  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
+def _block_slot(block: np.int64, shift: np.uint64) -> np.int64:  # pragma: no cover - compiled
+    """First slot to probe in a table of blocks: a plain Fibonacci hash (block keys' low bits are zero)."""
+    return np.int64((np.uint64(block) * _GOLDEN) >> shift)
+
+
+@numba.njit(cache=True, nogil=True)
+def _insert(keys: np.ndarray, n: int, table: np.ndarray, shift: np.uint64, blocks: bool) -> None:  # pragma: no cover
+    """Hash the first ``n`` keys into an empty table in place (slot value: index + 1): block keys with
+    `_block_slot`, cell keys with `_slot`; linear probing, as `_probe` reads it."""
+    mask = table.shape[0] - 1
+    for c in range(n):
+        s = _block_slot(keys[c], shift) if blocks else _slot(keys[c], shift)
+        while table[s] != 0:
+            s = (s + 1) & mask
+        table[s] = c + 1
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
 def _find_block(block: np.int64, table: np.ndarray, keys: np.ndarray, shift: np.uint64) -> np.int64:  # pragma: no cover
-    """The id of ``block`` in a table of blocks, or -1 (a plain Fibonacci hash: block keys' low bits are zero)."""
-    return _probe(block, np.int64((np.uint64(block) * _GOLDEN) >> shift), table, keys)
+    """The id of ``block`` in a table of blocks, or -1."""
+    return _probe(block, _block_slot(block, shift), table, keys)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -137,13 +155,7 @@ def _cell_keys(pts: np.ndarray, origin: np.ndarray, radius: float) -> np.ndarray
 def _rehash(cell_keys: np.ndarray, n_cells: int, table: np.ndarray, bits: int) -> np.ndarray:  # pragma: no cover
     """A table of 2^bits slots (the dtype of ``table``) holding the first ``n_cells`` cells."""
     out = np.zeros(1 << bits, dtype=table.dtype)
-    mask = out.shape[0] - 1
-    shift = np.uint64(64 - bits)
-    for c in range(n_cells):
-        s = _slot(cell_keys[c], shift)
-        while out[s] != 0:
-            s = (s + 1) & mask
-        out[s] = c + 1
+    _insert(cell_keys, n_cells, out, np.uint64(64 - bits), False)
     return out
 
 
@@ -337,7 +349,7 @@ class RadiusIndex:
         if dilated:
             self._dilated_keys = np.unique(_neighbour_blocks(self._keys))
             self._dilated, self._dshift = _empty_table(self._dilated_keys.size)
-            _insert_blocks(self._dilated_keys, self._dilated, self._dshift)
+            _insert(self._dilated_keys, self._dilated_keys.size, self._dilated, self._dshift, True)
 
     def within(self, queries: np.ndarray) -> np.ndarray:
         """(M,) bool: query points with at least one reference point at distance <= radius (non-finite: False)."""
@@ -391,17 +403,6 @@ def _neighbour_blocks(keys: np.ndarray) -> np.ndarray:  # pragma: no cover - com
         for j in range(27):  # reference cells are >= 1: no step leaves the grid
             out[27 * c + j] = _block_of(_key(cx + j // 9 - 1, cy + (j // 3) % 3 - 1, cz + j % 3 - 1))
     return out
-
-
-@numba.njit(cache=True, nogil=True)
-def _insert_blocks(blocks: np.ndarray, table: np.ndarray, shift: np.uint64) -> None:  # pragma: no cover - compiled
-    """Hash distinct block keys into an empty table (slot value: block id + 1)."""
-    mask = table.shape[0] - 1
-    for b in range(blocks.shape[0]):
-        s = np.int64((np.uint64(blocks[b]) * _GOLDEN) >> shift)
-        while table[s] != 0:
-            s = (s + 1) & mask
-        table[s] = b + 1
 
 
 def within_radius(reference: np.ndarray, queries: np.ndarray, radius: float) -> np.ndarray:
