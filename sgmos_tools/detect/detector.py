@@ -128,16 +128,22 @@ class GeometricDetector:
             self._keep(self._pairs, (a, b), T_ba, 64 * self._cache_size)  # the oldest pairs of a long sequence go
         return T_ba if t == a else invert(T_ba)
 
+    def _points(self, t: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(xyz float64, row, col) of scan t's points."""
+        row, col = self.store.pixels(t)
+        return self.store.points(t)[:, :3].astype(np.float64), row, col
+
+    def _active(self, row: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """The points the test labels: inside the image and beyond the ego range."""
+        return (row >= 0) & (r >= self.params.ego_range)
+
     def _scan_inputs(self, t: int) -> tuple[np.ndarray, ...]:
         """(xyz float64, row, col, range image, ranges, active mask, normal image, per-point normals) of scan t."""
-        store = self.store
-        xyz = store.points(t)[:, :3].astype(np.float64)
-        row, col = store.pixels(t)
-        image = np.asarray(store.range_image(t))
+        xyz, row, col = self._points(t)
+        image = np.asarray(self.store.range_image(t))
         normal_img = range_image_normals(image)
         r, normals = point_geometry(xyz, row, col, normal_img)
-        active = (row >= 0) & (r >= self.params.ego_range)
-        return xyz, row, col, image, r, active, normal_img, normals
+        return xyz, row, col, image, r, self._active(row, r), normal_img, normals
 
     def sample(self, i: int, inputs: tuple[np.ndarray, ...] | None = None) -> np.ndarray:
         """An evenly spread subset of scan i's points (inside the image, beyond the ego range) for refinement;
@@ -146,11 +152,10 @@ class GeometricDetector:
         if hit is None:
             if inputs is not None:
                 xyz, row, col, _, r, active = inputs[:6]
-            else:
-                xyz = self.store.points(i)[:, :3].astype(np.float64)
-                row, col = self.store.pixels(i)
+            else:  # no normals needed here
+                xyz, row, col = self._points(i)
                 r = np.linalg.norm(xyz, axis=1)
-                active = (row >= 0) & (r >= self.params.ego_range)
+                active = self._active(row, r)
             idx = np.flatnonzero(active)
             # taken in pixel order (then range), not file order, so a shuffled scan refines to the same pose
             idx = idx[pixel_order(row[idx], col[idx], r[idx], self.store.sensor.H, self.store.sensor.W)]
