@@ -126,3 +126,14 @@ def test_cpu_float_tensors_take_the_compiled_form_by_default(kitti_pair, monkeyp
     asa(feats, xyz, valid, T, SMALL, compiled=False)
     asa(feats.half(), xyz.half(), valid, T, SMALL)  # a float16 input (AMP on a GPU) stays on the torch form
     assert len(calls) == 2
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_both_forms_refuse_a_wrong_grid_or_transform(compiled):
+    feats = torch.rand(1, 2, 16, 64)
+    xyz, valid = torch.zeros(1, 3, 16, 64), torch.zeros(1, 16, 64, dtype=torch.bool)
+    with pytest.raises(ValueError, match="the sensor"):
+        asa(feats, xyz, valid, torch.eye(4)[None], SMALL, compiled=compiled)  # a 16 x 64 image, a 64 x 512 sensor
+    s = Sensor("t", 16, 64, 15.0, -15.0)
+    with pytest.raises(ValueError, match="T_prev_to_cur"):
+        asa(feats, xyz, valid, torch.eye(4), s, compiled=compiled)

@@ -28,7 +28,8 @@ def _transform(xyz: torch.Tensor, T: torch.Tensor) -> tuple[torch.Tensor, torch.
     return out[0], out[1], out[2]
 
 
-def _check_grid(xyz_prev: torch.Tensor, T_prev_to_cur: torch.Tensor, sensor: Sensor) -> None:
+def check_grid(xyz_prev: torch.Tensor, T_prev_to_cur: torch.Tensor, sensor: Sensor) -> None:
+    """Refuse previous images not of the sensor's grid, or transforms not one (4, 4) per image (both forms)."""
     B, _, H, W = xyz_prev.shape
     if sensor.H != H or sensor.W != W:
         raise ValueError(f"range image is {H}x{W} but the sensor {sensor.name!r} is {sensor.H}x{sensor.W}")
@@ -44,7 +45,7 @@ def asa_targets(
     xyz_prev (B, 3, H, W), valid_prev (B, H, W) bool, T (B, 4, 4) -> (B, H * W) long; the targets of one
     image are unique (collisions already resolved by nearest range, then lowest source index).
     """
-    _check_grid(xyz_prev, T_prev_to_cur, sensor)
+    check_grid(xyz_prev, T_prev_to_cur, sensor)
     B, _, H, W = xyz_prev.shape
     n = H * W
     dev = xyz_prev.device
@@ -110,7 +111,6 @@ def asa(
     if compiled:
         from .asa_compiled import asa_compiled
 
-        _check_grid(xyz_prev, T_prev_to_cur, sensor)
         moved, got = asa_compiled(features_prev, xyz_prev, valid_prev, T_prev_to_cur, sensor)
     else:
         targets = asa_targets(xyz_prev, valid_prev, T_prev_to_cur, sensor)

@@ -19,6 +19,7 @@ from ..projection.beams import table_args
 from ..projection.numba_beams import _pixel as _beam_pixel
 from ..projection.numba_fast import fast_uv, floor_uv, pixel_libm
 from ..sensors import Sensor
+from .asa import check_grid
 
 NEAR_EDGE = -2  # target marker of a source the vectorised pass leaves to libm
 
@@ -110,6 +111,7 @@ def asa_sources(
 ) -> np.ndarray:
     """(B, H * W) int64: for each target pixel of the current grid the source pixel of the previous image that
     wins it, or -1 (the inverse of `asa.asa_targets`). CPU tensors of the shapes `asa` takes."""
+    check_grid(xyz_prev, T_prev_to_cur, sensor)  # the kernels index by these shapes
     B, _, H, W = xyz_prev.shape
     xyz = xyz_prev.detach().reshape(B, 3 * H * W).numpy()
     valid = valid_prev.reshape(B, H * W).numpy()
