@@ -50,3 +50,21 @@ def test_three_scan_model_and_gaps_in_the_scan_list(store) -> None:
         assert a.t == b.t
         np.testing.assert_array_equal(a.mos, b.mos)
         np.testing.assert_allclose(a.moving_prob, b.moving_prob, rtol=0, atol=1e-5)
+
+
+def test_torch_forms_give_the_compiled_forms_labels_and_leave_the_model_setting(store, monkeypatch) -> None:
+    from sgmos_tools.models import asa_compiled
+
+    model, _ = load_checkpoint(demo_checkpoint())
+    calls = []
+    real = asa_compiled.asa_compiled
+    monkeypatch.setattr(asa_compiled, "asa_compiled", lambda *a: calls.append(1) or real(*a))
+    compiled = list(predict_store(model, store, [0, 1, 2], batch=1))
+    assert len(calls) == 3 and model.compiled_asa is None
+    torch_forms = list(predict_store(model, store, [0, 1, 2], batch=1, compiled_vote=False, compiled_asa=False))
+    assert len(calls) == 3 and model.compiled_asa is None  # the torch form this call, the model's setting after
+    for a, b in zip(compiled, torch_forms, strict=True):
+        np.testing.assert_array_equal(a.mos, b.mos)
+    model.compiled_asa = False  # a model set to the torch form keeps it through a default call
+    list(predict_store(model, store, [0, 1], batch=1))
+    assert len(calls) == 3 and model.compiled_asa is False

@@ -162,8 +162,8 @@ def predict_store(
     )
     was_training, was_compiled = model.training, getattr(model, "compiled_asa", None)
     model.eval()
-    if hasattr(model, "compiled_asa"):
-        model.compiled_asa = None if compiled_asa else False
+    if not compiled_asa and hasattr(model, "compiled_asa"):
+        model.compiled_asa = False  # for this call only; True leaves the model's own setting
     cache = FeatureCache(model, n_scans) if reuse_features and getattr(model, "uses_features", False) else None
     try:
         for ts, ranges, poses, scans, res in loader:
