@@ -91,13 +91,13 @@ def _vote_kernel(
             out[i] = 1
             continue
         pr = point_range[i]
-        for q in range(n_classes):
-            counts[q] = 0.0
         if np.isfinite(pr) and _one_class(pixel_cls, r0, c0, size):
             # every window pixel has the centre's class: the centre entry (distance 0, always among the k
             # smallest, within any cutoff) votes for it and so does every other vote; class 0 never wins
             out[i] = max(pixel_cls[r0 + half, c0 + half], 1)
             continue
+        for q in range(n_classes):
+            counts[q] = 0.0
         if np.isfinite(pr):
             # the k smallest by (distance, window index), kept sorted while the window is read in index order:
             # the same set as k argmin passes (no distance is NaN when the point's range is finite); read in the
