@@ -20,8 +20,8 @@ from typing import Any
 import numpy as np
 from sgmos_tools.pipelines.segment_geometric import segment_geometric
 
+from sgmos_tools.evaluation.mos import ConfusionMOS
 from sgmos_tools.labels import MOS_MOVING, MOS_STATIC, MOVABLE_RAW, semantic_of, to_mos
-from sgmos_tools.metrics import ConfusionMOS
 from sgmos_tools.store import SequenceStore
 
 # the tuning grid (seeds 0-1): each setting overrides the defaults
@@ -64,7 +64,7 @@ def simulated_store(work: Path, seed: int, frames: int, sensor: str, poses: str)
 
 def score(store: SequenceStore, pred_dir: Path) -> dict[str, Any]:
     """Moving IoU (one confusion matrix over all scans) and false-positive rates per kind of static point."""
-    from sgmos_tools.io.predictions import read_prediction
+    from sgmos_tools.store.predictions import read_prediction
 
     conf = ConfusionMOS()
     fp = {"parked_car": [0, 0], "structure": [0, 0]}

@@ -42,9 +42,9 @@ def base_scan() -> np.ndarray:
 
 def write_log(path: Path, fmt: str, gigabytes: float, compression: str = "none") -> tuple[int, float]:
     """Write scans until they hold ``gigabytes`` of point data; returns (scans, seconds)."""
-    from sgmos_tools.io.mcap_log import McapScanWriter
-    from sgmos_tools.io.pointcloud2 import pack_cloud, scan_columns
-    from sgmos_tools.io.rosbag_log import BagScanWriter
+    from sgmos_tools.io.logs.mcap import McapScanWriter
+    from sgmos_tools.io.logs.rosbag import BagScanWriter
+    from sgmos_tools.io.ros.pointcloud2 import pack_cloud, scan_columns
 
     pts = base_scan()
     az = np.arctan2(pts[:, 1], pts[:, 0])
@@ -74,7 +74,7 @@ def log_size(path: Path) -> int:
 
 def read_child(path: str) -> None:
     """Child process: stream every scan of the log; print JSON with scans, points, seconds and peak RSS."""
-    from sgmos_tools.io.detect import open_sources
+    from sgmos_tools.io.open import open_sources
 
     t = time.perf_counter()
     [src] = open_sources(path)

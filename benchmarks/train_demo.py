@@ -106,8 +106,8 @@ def report(args: argparse.Namespace, checkpoints: dict[str, Path]) -> dict[str, 
     """Moving IoU / precision / recall of each checkpoint per report sensor, pooled over the held-out seeds."""
     from sgmos_tools.pipelines.segment import segment_store
 
-    from sgmos_tools.io.predictions import read_prediction
-    from sgmos_tools.metrics import ConfusionMOS
+    from sgmos_tools.evaluation.mos import ConfusionMOS
+    from sgmos_tools.store.predictions import read_prediction
 
     trained = {parse_spec(s)[0] for s in args.train}
     rows = []

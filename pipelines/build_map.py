@@ -17,14 +17,14 @@ from typing import Any
 import numpy as np
 
 from sgmos_tools.errors import ConfigError
-from sgmos_tools.frames import select_frames
+from sgmos_tools.frame_ranges import select_frames
 from sgmos_tools.geometry import transform_points
 from sgmos_tools.io.atomic import atomic_write_text
 from sgmos_tools.mapping.cloud_io import check_cloud_path, write_cloud
 from sgmos_tools.mapping.neighbours import RadiusIndex
-from sgmos_tools.mapping.scan_labels import ScanLabels, has_semantics, movable_mask, moving_mask
 from sgmos_tools.mapping.voxel_grid import VoxelGrid
 from sgmos_tools.store import SequenceStore, open_store
+from sgmos_tools.store.scan_labels import ScanLabels, has_semantics, movable_mask, moving_mask
 
 from .progress import NullProgress, Progress
 

@@ -13,8 +13,8 @@ from pathlib import Path
 from typing import Any
 
 from sgmos_tools.errors import InputError
+from sgmos_tools.evaluation.mos import ConfusionMOS
 from sgmos_tools.io.kitti import read_label
-from sgmos_tools.metrics import ConfusionMOS
 from sgmos_tools.store import MANIFEST, SequenceStore
 
 from .progress import NullProgress, Progress

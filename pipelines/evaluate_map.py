@@ -16,11 +16,11 @@ from typing import Any
 import numpy as np
 
 from sgmos_tools.errors import InputError, StoreError
-from sgmos_tools.frames import select_frames
+from sgmos_tools.evaluation.map import BENCHMARK_RADIUS, MapScorer
+from sgmos_tools.frame_ranges import select_frames
 from sgmos_tools.geometry import transform_points
 from sgmos_tools.labels import is_moving_raw
 from sgmos_tools.mapping.cloud_io import read_cloud
-from sgmos_tools.mapping.metrics import BENCHMARK_RADIUS, MapScorer
 from sgmos_tools.mapping.neighbours import point_bounds
 from sgmos_tools.mapping.range_window import range_window_mask
 from sgmos_tools.store import SequenceStore, open_store

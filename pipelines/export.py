@@ -3,7 +3,7 @@
 Topics (frames ``map`` = the world frame of the store's poses, ``lidar`` = the sensor):
 
 - ``/points`` sensor_msgs/PointCloud2 per scan (frame ``lidar``, header.stamp = the store's scan time) with the
-  fields of :mod:`sgmos_tools.io.labelled_cloud` (x, y, z, intensity, moving, moving_prob, label, pred_class);
+  fields of :mod:`sgmos_tools.export.labelled_cloud` (x, y, z, intensity, moving, moving_prob, label, pred_class);
 - ``/points_moving`` the moving points of the same scan alone (same fields, same stamp);
 - ``/tf`` tf2_msgs/TFMessage ``map -> lidar`` at every scan time (written before its scan);
 - ``/path`` nav_msgs/Path of every pose, ``/map`` the static map (frame ``map``, x y z intensity): one message
@@ -23,15 +23,15 @@ from typing import Any
 import numpy as np
 
 from sgmos_tools.errors import ConfigError, InputError
-from sgmos_tools.frames import select_frames
+from sgmos_tools.export.foxglove_layout import export_layout, layout_path
+from sgmos_tools.export.labelled_cloud import labelled_columns, select_rows
+from sgmos_tools.frame_ranges import select_frames
 from sgmos_tools.io.atomic import atomic_write_text
-from sgmos_tools.io.foxglove_layout import export_layout, layout_path
-from sgmos_tools.io.labelled_cloud import labelled_columns, select_rows
-from sgmos_tools.io.pointcloud2 import pack_cloud
-from sgmos_tools.io.ros_msgs import PATH, POINTCLOUD2, TF_MESSAGE, cloud_message, path_message, tf_message
+from sgmos_tools.io.ros.messages import PATH, POINTCLOUD2, TF_MESSAGE, cloud_message, path_message, tf_message
+from sgmos_tools.io.ros.pointcloud2 import pack_cloud
 from sgmos_tools.mapping.cloud_io import read_cloud
-from sgmos_tools.mapping.scan_labels import GROUND_TRUTH, PREDICTIONS, ScanLabels, has_semantics, moving_mask
 from sgmos_tools.store import SequenceStore, open_store
+from sgmos_tools.store.scan_labels import GROUND_TRUTH, PREDICTIONS, ScanLabels, has_semantics, moving_mask
 
 from .progress import NullProgress, Progress
 
@@ -98,10 +98,10 @@ def find_map(store: SequenceStore) -> Path | None:
 def _open_writer(out: Path, fmt: str, sensor_frame: str, world_frame: str) -> Any:
     kw = {"topic": TOPICS["points"], "frame_id": sensor_frame, "world_frame": world_frame}
     if fmt == "mcap":
-        from sgmos_tools.io.mcap_log import McapScanWriter
+        from sgmos_tools.io.logs.mcap import McapScanWriter
 
         return McapScanWriter(out, profile="ros2", **kw)
-    from sgmos_tools.io.rosbag_log import BagScanWriter
+    from sgmos_tools.io.logs.rosbag import BagScanWriter
 
     return BagScanWriter(out, profile="ros1" if fmt == "ros1-bag" else "ros2", **kw)
 

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from sgmos_tools.io.detect import guess_kind
+from sgmos_tools.io.kinds import guess_kind
 
 
 def describe(path: str | Path) -> dict[str, Any]:
@@ -21,10 +21,10 @@ def describe(path: str | Path) -> dict[str, Any]:
 
         return {"kind": "kitti", "sequences": [KittiSequence(p).describe() for p in available_sequences(path)]}
     if kind == "dynamic-map":
-        from sgmos_tools.io.dynamic_map_source import DynamicMapScene
+        from sgmos_tools.io.dynamic_map import DynamicMapScene
 
         return DynamicMapScene(path).describe()
-    from sgmos_tools.io.logs import log_info
+    from sgmos_tools.io.logs.source import log_info
 
     return log_info(path)
 

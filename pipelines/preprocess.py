@@ -14,15 +14,15 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from sgmos_tools.errors import ConfigError, InputError
-from sgmos_tools.frames import parse_slice
+from sgmos_tools.frame_ranges import parse_slice
+from sgmos_tools.ingest.point_times import MAX_SWEEP_S, sanitize_point_times
+from sgmos_tools.ingest.scan_checks import MAX_COORD_M, MIN_POINTS, RANGE_MARGIN, ScanCheck, ScanCheckLog, check_scan
 from sgmos_tools.io.kitti import read_poses
-from sgmos_tools.io.point_times import MAX_SWEEP_S, sanitize_point_times
 from sgmos_tools.io.source import Scan, ScanSource
 from sgmos_tools.projection import project
-from sgmos_tools.residual_cache import MAX_RESIDUALS
-from sgmos_tools.scan_checks import MAX_COORD_M, MIN_POINTS, RANGE_MARGIN, ScanCheck, ScanCheckLog, check_scan
 from sgmos_tools.sensors import Sensor
 from sgmos_tools.store import ScanRecord, SequenceStore, StoreWriter
+from sgmos_tools.store.residuals import MAX_RESIDUALS
 
 from .executor import Executor, SerialExecutor, Task
 from .progress import NullProgress, Progress
@@ -109,7 +109,7 @@ def _laser_ids(scan: Scan, sensor: Sensor, points: np.ndarray) -> tuple[np.ndarr
     rings were ignored because their numbering does not fit the sensor's beams, e.g. another driver's)."""
     if scan.ring is None or sensor.beams is None or sensor.projection != "beams" or points.shape[0] == 0:
         return None, False
-    from sgmos_tools.io.point_layouts import ring_to_laser
+    from sgmos_tools.io.ros.point_layouts import ring_to_laser
 
     laser = ring_to_laser(scan.ring, scan.ring_order, sensor.beams)
     pick = np.linspace(0, points.shape[0] - 1, min(points.shape[0], 2000)).astype(np.int64)
@@ -132,7 +132,7 @@ def describe_poses(source: ScanSource, poses_source: str) -> str:
     topic = getattr(source, "poses_topic", None)
     if poses_source != "dataset" or topic is None:
         return poses_source
-    from sgmos_tools.io.ros_msgs import ODOMETRY, POSE_STAMPED, TF_MESSAGE, normalize_type
+    from sgmos_tools.io.ros.messages import ODOMETRY, POSE_STAMPED, TF_MESSAGE, normalize_type
 
     typename = normalize_type(getattr(source, "table", {}).get(topic, ("?",))[0])
     kind = {TF_MESSAGE: "tf", ODOMETRY: "odometry", POSE_STAMPED: "pose"}.get(typename, "topic")
@@ -155,7 +155,7 @@ def preprocess_source(
     progress: Progress | None = None,
 ) -> PreprocessResult:
     """Project every scan of ``source`` into a store at ``out``; poses by ``poses``; with ``residuals`` N, cache
-    N LMNet residual images per scan (sgmos_tools/residual_cache.py; resumable like the scans).
+    N LMNet residual images per scan (sgmos_tools/store/residuals.py; resumable like the scans).
 
     ``poses``: 'auto' (the dataset's when present, else KISS-ICP), 'kiss-icp', 'dataset', or a KITTI pose file
     (LiDAR frame). A second run with the same parameters resumes, skipping completed scans. With dataset poses and
@@ -200,7 +200,7 @@ def preprocess_source(
     run_icp = poses_source == "kiss-icp" or (report_drift and dataset_poses is not None)
     odom = odom_plain = None
     if run_icp:
-        from sgmos_tools.odometry import KissOdometry
+        from sgmos_tools.ingest.odometry import KissOdometry
 
         odom = KissOdometry(sensor, kitti_correction=kitti_correction)
         both = report_drift and drift_uncorrected and kitti_correction and dataset_poses is not None
@@ -290,7 +290,7 @@ def preprocess_source(
         final_poses = file_poses
     drift_report: dict[str, Any] = {}
     if report_drift and dataset_poses is not None and odom is not None:
-        from sgmos_tools.odometry import drift
+        from sgmos_tools.ingest.odometry import drift
 
         drift_report["kiss_icp"] = drift(np.asarray(odom.poses), dataset_poses).as_dict()
         drift_report["kiss_icp"]["kitti_correction"] = bool(kitti_correction)
@@ -315,7 +315,7 @@ def preprocess_source(
         extra=extra or None,
     )
     if residuals:
-        from sgmos_tools.residual_cache import write_residuals
+        from sgmos_tools.store.residuals import write_residuals
 
         with progress.task(f"residual images ({residuals} per scan)", total=len(store)) as bar:
             store = write_residuals(store, residuals, on_scan=bar.advance)
@@ -424,9 +424,9 @@ def preprocess_input(
     given sensor whose image differs from the declared one is refused unless ``force``. One task per sequence or
     log (odometry is sequential within one), run by ``executor`` (default: here).
     """
-    from sgmos_tools.io.data_sensor import check_declared, data_sensor
-    from sgmos_tools.io.detect import open_sources
+    from sgmos_tools.io.open import open_sources
     from sgmos_tools.sensors import get_sensor
+    from sgmos_tools.sensors.declared import check_declared, data_sensor
 
     if not 0 <= residuals <= MAX_RESIDUALS:
         raise ConfigError(f"--residuals must be 1..{MAX_RESIDUALS} (or 0: none), got {residuals}")
@@ -461,7 +461,7 @@ def preprocess_one(
     progress: Progress | None = None,
 ) -> PreprocessResult:
     """The task: open one sequence (of a dataset root) or the log at ``input`` and preprocess it to ``target``."""
-    from sgmos_tools.io.detect import open_sources
+    from sgmos_tools.io.open import open_sources
 
     kw = {**open_kw, "frames": parse_slice(open_kw.get("frames"))}
     (src,) = open_sources(input, sequences=[sequence] if sequence is not None else None, **kw)

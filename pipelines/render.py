@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from sgmos_tools.errors import ConfigError
-from sgmos_tools.frames import parse_slice
+from sgmos_tools.frame_ranges import parse_slice
 from sgmos_tools.io.atomic import atomic_write_bytes
 from sgmos_tools.store import open_store
 from sgmos_tools.viz import bev_picture, label_source, range_image_picture

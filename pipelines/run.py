@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from sgmos_tools.errors import CheckpointError, ConfigError
-from sgmos_tools.io.detect import guess_kind
+from sgmos_tools.io.kinds import guess_kind
 from sgmos_tools.store import SequenceStore, open_store
 
 from .executor import Executor, SerialExecutor, Task, default_chunk
@@ -99,8 +99,8 @@ def _timed(fn: Callable[[], R]) -> tuple[R, float]:
 
 def _uniform_for_geometric(input: Path, sensor: Any) -> Any:
     """The geometric method reads uniform range images: a beam-mode sensor (given or declared) is used uniform."""
-    from sgmos_tools.io.data_sensor import data_sensor
     from sgmos_tools.sensors import get_sensor
+    from sgmos_tools.sensors.declared import data_sensor
 
     chosen = get_sensor(sensor) if sensor is not None else (data_sensor(input) or (None,))[0]
     return chosen.with_projection("uniform") if chosen is not None and chosen.projection != "uniform" else sensor
@@ -127,7 +127,7 @@ def _stores(
     if guess_kind(input) == "store":
         store = open_store(input)
         if preprocess_kw.get("residuals"):  # a store input still gets the cache it was asked for
-            from sgmos_tools.residual_cache import write_residuals
+            from sgmos_tools.store.residuals import write_residuals
 
             with progress.task("residual images", total=len(store)) as bar:
                 store = write_residuals(store, preprocess_kw["residuals"], on_scan=bar.advance)
@@ -168,8 +168,8 @@ def _segment_tasks(
 
 def _done_counts(store: SequenceStore, out: Path, tasks: list[Task]) -> tuple[int, int]:
     """(moving, points) of the scans no task covers (labelled by an earlier network run)."""
-    from sgmos_tools.io.predictions import read_prediction
     from sgmos_tools.labels import PRED_MOVING
+    from sgmos_tools.store.predictions import read_prediction
 
     covered = {t for task in tasks for t in task.args[3]}
     moving = total = 0

@@ -5,46 +5,28 @@ method, as SemanticKITTI .label files (9 static, 251 moving, original point orde
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from sgmos_tools.errors import CheckpointError, ConfigError
-from sgmos_tools.io.predictions import (
+from sgmos_tools.labels import MOS_MOVING, PRED_MOVING
+from sgmos_tools.store import SequenceStore, open_store
+from sgmos_tools.store.predictions import (
     discard_partial_predictions,
     is_predicted,
     prepare_predictions_dir,
     read_prediction,
     write_prediction,
 )
-from sgmos_tools.labels import MOS_MOVING, PRED_MOVING
-from sgmos_tools.store import SequenceStore, open_store
 
 from .executor import Executor, SerialExecutor, Task, default_chunk
 from .progress import NullProgress, Progress
+from .segment_result import SegmentResult
 
 METHOD_NETWORK = "network"
 METHOD_GEOMETRIC = "geometric"
-
-
-@dataclass
-class SegmentResult:
-    scans: int
-    moving_points: int
-    total_points: int
-    skipped: int
-    seconds: float
-    out_dir: Path
-
-    @property
-    def moving_fraction(self) -> float:
-        return self.moving_points / max(self.total_points, 1)
-
-    @property
-    def scans_per_second(self) -> float:
-        return (self.scans - self.skipped) / max(self.seconds, 1e-9)
 
 
 def network_meta(store: SequenceStore, meta: dict[str, Any], digest: str) -> dict[str, Any]:

@@ -1,7 +1,7 @@
 """segment --method geometric: model-free moving-point labels for every scan of a store (resumable).
 
 Writes ``NNNNNN.label`` (9 static / 251 moving, original point order) and ``NNNNNN.prob.npy`` (moving probability)
-through `sgmos_tools.io.predictions`, into the store's ``predictions/`` unless told otherwise. A rerun with the same
+through `sgmos_tools.store.predictions`, into the store's ``predictions/`` unless told otherwise. A rerun with the same
 parameters skips finished scans; other parameters are refused unless ``force``.
 """
 
@@ -10,39 +10,25 @@ from __future__ import annotations
 import itertools
 import time
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from sgmos_tools.detect import GeometricDetector, GeometricParams
-from sgmos_tools.io.predictions import (
+from sgmos_tools.labels import PRED_MOVING
+from sgmos_tools.store import SequenceStore, open_store
+from sgmos_tools.store.predictions import (
     discard_partial_predictions,
     is_predicted,
     prepare_predictions_dir,
     read_prediction,
     write_prediction,
 )
-from sgmos_tools.labels import PRED_MOVING
-from sgmos_tools.store import SequenceStore, open_store
 
 from .executor import Executor, SerialExecutor, Task, chunks, default_chunk, fault_point
 from .progress import NullProgress, Progress
-
-try:  # the TRAIN helper's result type, shared by both segmentation methods
-    from .segment import SegmentResult
-except ImportError:  # pragma: no cover - only before pipelines/segment.py exists
-
-    @dataclass
-    class SegmentResult:  # type: ignore[no-redef]
-        scans: int
-        moving_points: int
-        total_points: int
-        skipped: int
-        seconds: float
-        out_dir: Path
-
+from .segment_result import SegmentResult
 
 METHOD = "geometric"
 # bumped whenever the detector's rules change, so that a resumed run never mixes old and new labels

@@ -128,7 +128,7 @@ def make_validator(
         raise InputError(val.root, "validation store has no ground-truth labels")
 
     if stage == "mos":
-        from sgmos_tools.metrics import ConfusionMOS
+        from sgmos_tools.evaluation.mos import ConfusionMOS
         from sgmos_tools.training.inference import predict_store
 
         def validate_mos(model: Any) -> float | None:
@@ -184,7 +184,7 @@ def residual_source(model: Any, stores: list[SequenceStore], stage: str, augment
     """Where a variant with residual inputs gets them: 'cached ...' when every store's cache covers its N (and
     no augmentation moves the scans), else 'computed ...' with the reason; None for variants without them.
     All stores or none: the cache holds the same numbers, but one source per run keeps the provenance simple."""
-    from sgmos_tools.residual_cache import cached_residuals
+    from sgmos_tools.store.residuals import cached_residuals
 
     n = model.variant.residuals if stage == "mos" and "residual" in model.variant.inputs else 0
     if n == 0:

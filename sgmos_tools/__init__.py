@@ -7,12 +7,13 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-__version__ = "0.1.0"
+from .version import __version__
 
 if TYPE_CHECKING:
     from .projection import Projection, project
-    from .sensors import Sensor, get_sensor
-    from .store import SequenceStore, open_store
+    from .sensors.model import Sensor
+    from .sensors.presets import get_sensor
+    from .store.reader import SequenceStore, open_store
 
 _LAZY = {
     "Projection": ".projection",

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from logs_fixtures import T0
 from robust_fixtures import room_scan
 
-from sgmos_tools.io.pointcloud2 import (
+from sgmos_tools.io.ros.pointcloud2 import (
     DATATYPES,
     FLOAT32,
     FLOAT64,

@@ -69,7 +69,7 @@ def trajectory(t: np.ndarray, t0: float = T0) -> np.ndarray:
 
 def transform_stamped(profile: str, stamp: float, parent: str, child: str, T: np.ndarray) -> object:
     """A rosbags geometry_msgs/TransformStamped of parent <- child."""
-    from sgmos_tools.io.ros_msgs import header, matrix_to_quaternion, typestore
+    from sgmos_tools.io.ros.messages import header, matrix_to_quaternion, typestore
 
     ts = typestore(profile)
     q = matrix_to_quaternion(T[:3, :3])
@@ -84,13 +84,13 @@ def transform_stamped(profile: str, stamp: float, parent: str, child: str, T: np
 
 
 def tf_message(profile: str, transforms: list[object]) -> object:
-    from sgmos_tools.io.ros_msgs import typestore
+    from sgmos_tools.io.ros.messages import typestore
 
     return typestore(profile).types["tf2_msgs/msg/TFMessage"](transforms=transforms)
 
 
 def odometry_message(profile: str, stamp: float, parent: str, child: str, T: np.ndarray) -> object:
-    from sgmos_tools.io.ros_msgs import header, pose_message, typestore
+    from sgmos_tools.io.ros.messages import header, pose_message, typestore
 
     ts = typestore(profile)
     cov = np.zeros(36, dtype=np.float64)

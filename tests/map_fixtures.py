@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 
 from sgmos_tools.geometry import invert, transform_points
-from sgmos_tools.io.predictions import prepare_predictions_dir, write_prediction
 from sgmos_tools.labels import MOS_MOVING, MOS_STATIC, to_mos
 from sgmos_tools.projection import project
 from sgmos_tools.sensors import get_sensor
 from sgmos_tools.store import ScanRecord, SequenceStore, StoreWriter
+from sgmos_tools.store.predictions import prepare_predictions_dir, write_prediction
 
 ROAD, BUILDING, CAR, MOVING_CAR = 40, 50, 10, 252
 

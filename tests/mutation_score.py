@@ -27,11 +27,11 @@ from pathlib import Path
 
 # module -> the test files that judge it (bounded: the machine is shared)
 TESTS: dict[str, list[str]] = {
-    "sgmos_tools/io/pointcloud2.py": ["tests/test_pointcloud2.py"],
+    "sgmos_tools/io/ros/pointcloud2.py": ["tests/test_pointcloud2.py"],
     "sgmos_tools/io/kitti.py": ["tests/test_kitti_io.py"],
     "sgmos_tools/labels.py": ["tests/test_labels.py", "tests/test_metrics.py", "tests/test_training_data.py"],
-    "sgmos_tools/metrics.py": ["tests/test_metrics.py"],
-    "sgmos_tools/mapping/metrics.py": ["tests/test_map_metrics.py", "tests/test_map_build.py"],
+    "sgmos_tools/evaluation/mos.py": ["tests/test_metrics.py"],
+    "sgmos_tools/evaluation/map.py": ["tests/test_map_metrics.py", "tests/test_map_build.py"],
     "sgmos_tools/projection/spherical.py": ["tests/test_projection.py", "tests/test_projection_torch.py"],
     "sgmos_tools/models/knn.py": ["tests/test_knn.py"],
 }

@@ -17,8 +17,8 @@ import numpy as np
 from logs_fixtures import T0, spinning_cloud
 
 from sgmos_tools.io.kitti import write_bin
-from sgmos_tools.io.mcap_log import McapScanWriter
-from sgmos_tools.io.pointcloud2 import pack_cloud
+from sgmos_tools.io.logs.mcap import McapScanWriter
+from sgmos_tools.io.ros.pointcloud2 import pack_cloud
 
 SENSOR = "vlp16"
 COLUMNS = 360  # 16 x 360 = 5,760 points a scan

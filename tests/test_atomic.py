@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sgmos_tools.io.atomic import atomic_path, atomic_save_npy, discard_partial
-from sgmos_tools.io.predictions import discard_partial_predictions, write_prediction
+from sgmos_tools.store.predictions import discard_partial_predictions, write_prediction
 
 _KILLED: list = []  # writers stopped mid-write, kept alive: a killed process runs no clean-up either
 

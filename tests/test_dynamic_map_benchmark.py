@@ -15,7 +15,7 @@ from sgmos_tools.cli.main import app
 from sgmos_tools.pipelines.evaluate_map import evaluate_gt_cloud
 from typer.testing import CliRunner
 
-from sgmos_tools.io.dynamic_map_source import DynamicMapScene
+from sgmos_tools.io.dynamic_map import DynamicMapScene
 
 N_SCANS = 8
 

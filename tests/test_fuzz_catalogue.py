@@ -29,12 +29,12 @@ from robust_fixtures import SENSOR, cli, is_one_line_error, kitti_folder
 from sgmos_tools.pipelines.preprocess import _checked
 
 from sgmos_tools.errors import InputError
-from sgmos_tools.io.mcap_log import McapScanWriter
-from sgmos_tools.io.pointcloud2 import decode_cloud
+from sgmos_tools.ingest.odometry import KissOdometry
+from sgmos_tools.ingest.scan_checks import RANGE_MARGIN
+from sgmos_tools.io.logs.mcap import McapScanWriter
+from sgmos_tools.io.ros.pointcloud2 import decode_cloud
 from sgmos_tools.io.source import Scan
-from sgmos_tools.odometry import KissOdometry
 from sgmos_tools.projection import project
-from sgmos_tools.scan_checks import RANGE_MARGIN
 from sgmos_tools.sensors import get_sensor
 
 LIB_CASES = int(os.environ.get("SGMOS_FUZZ_LIB", "150"))

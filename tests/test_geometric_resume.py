@@ -10,7 +10,7 @@ from sgmos_tools.pipelines.preprocess import preprocess_input
 from sgmos_tools.pipelines.segment_geometric import segment_geometric
 
 from sgmos_tools.errors import ConfigError, StoreError
-from sgmos_tools.io.predictions import read_meta, read_prediction
+from sgmos_tools.store.predictions import read_meta, read_prediction
 
 
 @pytest.fixture(scope="module")

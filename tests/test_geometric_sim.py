@@ -17,11 +17,11 @@ from geometric_fixtures import sim_sequence
 from sgmos_tools.pipelines.preprocess import preprocess_source
 from sgmos_tools.pipelines.segment_geometric import segment_geometric
 
+from sgmos_tools.evaluation.mos import ConfusionMOS
 from sgmos_tools.io.kitti_source import KittiSequence
-from sgmos_tools.io.predictions import read_prediction
 from sgmos_tools.labels import MOS_MOVING, MOS_STATIC, MOVABLE_RAW, semantic_of, to_mos
-from sgmos_tools.metrics import ConfusionMOS
 from sgmos_tools.sensors import get_sensor
+from sgmos_tools.store.predictions import read_prediction
 
 SEED, FRAMES = 2, 24  # seed 7 is held apart for the README's report; 0-1 were used for tuning
 IOU = 0.913  # measured 0.9132 (0.9029 before the 3-D region growing, detector version 7)
@@ -148,7 +148,7 @@ def test_lane_labels_equal_serial_ones_and_leave_numba_threads(sim_store, tmp_pa
     import sgmos_tools.pipelines.segment_geometric as sg
     from sgmos_tools.pipelines.segment_geometric import geometric_meta, label_scans
 
-    from sgmos_tools.io.predictions import prepare_predictions_dir, write_prediction
+    from sgmos_tools.store.predictions import prepare_predictions_dir, write_prediction
 
     writers: set[str] = set()
 

@@ -10,7 +10,7 @@ import sys
 import pytest
 from numba.core import config
 
-from sgmos_tools.jit import PREFER_256, wide_vector_features
+from sgmos_tools.native.jit import PREFER_256, wide_vector_features
 
 AVX512 = "+sse4.2,+avx,+avx2,+avx512f,+avx512vl,-amx-tile"
 AVX2 = "+sse4.2,+avx,+avx2,-avx512f,-avx512vl"

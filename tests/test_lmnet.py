@@ -18,7 +18,7 @@ from sgmos_tools.models.checkpoint import load_checkpoint
 from sgmos_tools.models.salsanext import SalsaNext
 from sgmos_tools.models.variants import VARIANTS
 from sgmos_tools.projection.residual import residual_stack
-from sgmos_tools.training.dataset import scan_inputs
+from sgmos_tools.store.windows import scan_inputs
 
 N = 2
 

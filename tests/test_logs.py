@@ -10,11 +10,11 @@ import pytest
 from logs_fixtures import T0, moving_poses, spinning_cloud, synthetic_scans
 
 from sgmos_tools.errors import InputError
-from sgmos_tools.io.detect import open_sources
-from sgmos_tools.io.logs import REORDER_WINDOW, log_info, open_log
-from sgmos_tools.io.mcap_log import McapScanWriter
-from sgmos_tools.io.pointcloud2 import pack_cloud
-from sgmos_tools.io.rosbag_log import BagScanWriter
+from sgmos_tools.io.logs.mcap import McapScanWriter
+from sgmos_tools.io.logs.rosbag import BagScanWriter
+from sgmos_tools.io.logs.source import REORDER_WINDOW, log_info, open_log
+from sgmos_tools.io.open import open_sources
+from sgmos_tools.io.ros.pointcloud2 import pack_cloud
 
 FORMATS = ["mcap-ros2", "mcap-ros1", "ros1-bag", "ros2-bag", "db3", "ros2-bag-mcap"]
 
@@ -299,7 +299,7 @@ def test_unindexed_compressed_ros1_bag(tmp_path: Path, compression: str) -> None
 
 
 def test_undecodable_messages_are_skipped_and_reported(tmp_path: Path) -> None:
-    from sgmos_tools.io.ros_msgs import POINTCLOUD2
+    from sgmos_tools.io.ros.messages import POINTCLOUD2
 
     garbage = b"\x00\x01\x00\x00" + (1_700_000_001).to_bytes(4, "little") + b"\x00" * 4 + b"\xff" * 12
     path = tmp_path / "bad.mcap"
@@ -346,7 +346,7 @@ def _foxglove_cloud(pts: np.ndarray, inten: np.ndarray, t: np.ndarray, ns: int) 
 def test_foxglove_pointcloud_in_mcap(tmp_path: Path) -> None:
     """foxglove.PointCloud (protobuf) messages encoded by the protobuf runtime read like PointCloud2 (own NumericType
     numbering, stride padding)."""
-    from sgmos_tools.io.foxglove_cloud import SCHEMA_NAME
+    from sgmos_tools.io.ros.foxglove_cloud import SCHEMA_NAME
 
     pts, _ring, sweep = spinning_cloud(8, 30)
     pts[5, 0] = np.nan
@@ -375,8 +375,8 @@ def test_foxglove_encoder_is_read_by_the_protobuf_runtime() -> None:
     from foxglove_schemas_protobuf.PackedElementField_pb2 import PackedElementField as E
     from foxglove_schemas_protobuf.PointCloud_pb2 import PointCloud
 
-    from sgmos_tools.io.foxglove_cloud import decode_pointcloud, encode_pointcloud
-    from sgmos_tools.io.pointcloud2 import DATATYPES, PointField
+    from sgmos_tools.io.ros.foxglove_cloud import decode_pointcloud, encode_pointcloud
+    from sgmos_tools.io.ros.pointcloud2 import DATATYPES, PointField
 
     # every PointField datatype, with the NumericType name the Foxglove schema gives it
     names = {1: "INT8", 2: "UINT8", 3: "INT16", 4: "UINT16", 5: "INT32", 6: "UINT32", 7: "FLOAT32", 8: "FLOAT64"}

@@ -17,10 +17,10 @@ from logs_fixtures import (
 
 from sgmos_tools.errors import InputError
 from sgmos_tools.geometry import invert
-from sgmos_tools.io.logs import open_log
-from sgmos_tools.io.mcap_log import McapScanWriter
-from sgmos_tools.io.ros_msgs import ODOMETRY, TF_MESSAGE, matrix_to_quaternion, quaternion_to_matrix
-from sgmos_tools.io.rosbag_log import BagScanWriter
+from sgmos_tools.io.logs.mcap import McapScanWriter
+from sgmos_tools.io.logs.rosbag import BagScanWriter
+from sgmos_tools.io.logs.source import open_log
+from sgmos_tools.io.ros.messages import ODOMETRY, TF_MESSAGE, matrix_to_quaternion, quaternion_to_matrix
 
 EXTRINSIC = np.array([[0.0, -1.0, 0.0, 0.3], [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 1.8], [0.0, 0.0, 0.0, 1.0]])
 N = 6

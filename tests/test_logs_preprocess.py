@@ -14,10 +14,10 @@ from typer.testing import CliRunner
 
 from sgmos_tools.geometry import invert
 from sgmos_tools.io.kitti import read_bin
-from sgmos_tools.io.mcap_log import McapScanWriter
-from sgmos_tools.io.rosbag_log import BagScanWriter
-from sgmos_tools.io.sensor_guess import guess_sensor, sensor_evidence
+from sgmos_tools.io.logs.mcap import McapScanWriter
+from sgmos_tools.io.logs.rosbag import BagScanWriter
 from sgmos_tools.io.source import Scan
+from sgmos_tools.sensors.guess import guess_sensor, sensor_evidence
 
 runner = CliRunner()
 
@@ -36,7 +36,7 @@ def _log(path: Path, n: int = 4, *, duplicate: bool = False) -> tuple[list[Scan]
 @pytest.mark.parametrize("profile,name", [("ros1", "drive.bag"), ("ros2", "drive_bag")])
 def test_preprocess_bag_with_tf_written_by_bag_scan_writer(tmp_path: Path, profile: str, name: str) -> None:
     """BagScanWriter writes /tf to both bag kinds (ROS 1 lacked tf2_msgs); the store says its poses came from tf."""
-    from sgmos_tools.io.ros_msgs import TF_MESSAGE, tf_message
+    from sgmos_tools.io.ros.messages import TF_MESSAGE, tf_message
 
     scans, poses = synthetic_scans(4), moving_poses(4)
     with BagScanWriter(tmp_path / name, profile=profile) as w:

@@ -8,7 +8,7 @@ import numpy as np
 from sgmos_tools.pipelines.simulate import simulate
 
 from sgmos_tools.io.kitti_source import KittiSequence
-from sgmos_tools.io.logs import open_log
+from sgmos_tools.io.logs.source import open_log
 from sgmos_tools.sensors import get_sensor
 
 

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from sgmos_tools.mapping.metrics import BENCHMARK_RADIUS, MapScorer
+from sgmos_tools.evaluation.map import BENCHMARK_RADIUS, MapScorer
 
 
 def brute_force(map_xyz: np.ndarray, scans: list[tuple[np.ndarray, np.ndarray]], radius: float, slack: float) -> dict:

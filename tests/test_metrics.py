@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from sgmos_tools.metrics import ConfusionMOS
+from sgmos_tools.evaluation.mos import ConfusionMOS
 
 S, M = 9, 251  # raw static / moving
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from sgmos_tools.errors import InputError
-from sgmos_tools.native_guards import native_array, positive, same_length
+from sgmos_tools.native.guards import native_array, positive, same_length
 
 
 def test_native_array_gives_contiguous_arrays_of_the_kernel_dtype():
@@ -103,7 +103,7 @@ def test_kiss_icp_never_gets_nan_points_or_times():
     """NaN points are dropped before the C++; a scan with nothing finite carries the motion (no native call)."""
     from robust_fixtures import room_scan
 
-    from sgmos_tools.odometry import KissOdometry
+    from sgmos_tools.ingest.odometry import KissOdometry
     from sgmos_tools.sensors import get_sensor
 
     odom = KissOdometry(get_sensor("vlp16"))

@@ -9,8 +9,8 @@ import pytest
 from sgmos_tools.pipelines.preprocess import preprocess_input
 
 from sgmos_tools import get_sensor
-from sgmos_tools.io.mcap_log import McapBackend, McapScanWriter
-from sgmos_tools.io.point_layouts import LOG_EPOCH_S, driver_ring, layout_of, ring_order, ring_to_laser
+from sgmos_tools.io.logs.mcap import McapBackend, McapScanWriter
+from sgmos_tools.io.ros.point_layouts import LOG_EPOCH_S, driver_ring, layout_of, ring_order, ring_to_laser
 from sgmos_tools.io.source import Scan
 from sgmos_tools.projection import project
 from sgmos_tools.sensors import sensor_vendor

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from sgmos_tools.errors import InputError
-from sgmos_tools.io.pointcloud2 import (
+from sgmos_tools.io.ros.pointcloud2 import (
     DATATYPES,
     FLOAT32,
     FLOAT64,
@@ -253,7 +253,7 @@ def test_datatype_codes_are_the_ros_message_definition() -> None:
     """The hand table above equals the constants rosbags generates from PointField.msg, and ours equal both."""
     from rosbags.typesys import Stores, get_typestore
 
-    from sgmos_tools.io import pointcloud2
+    from sgmos_tools.io.ros import pointcloud2
 
     pf = get_typestore(Stores.ROS2_HUMBLE).types["sensor_msgs/msg/PointField"]
     for code, (name, fmt, np_name) in ROS_POINTFIELD.items():
@@ -359,7 +359,7 @@ def test_pack_marks_a_cloud_with_a_non_finite_coordinate_not_dense(axis: str) ->
 
 
 def test_seconds_and_nanoseconds_convert_exactly() -> None:
-    from sgmos_tools.io.pointcloud2 import ns_to_seconds, seconds_to_ns, stamp_ns
+    from sgmos_tools.io.ros.pointcloud2 import ns_to_seconds, seconds_to_ns, stamp_ns
 
     assert seconds_to_ns(1.5) == 1_500_000_000 and seconds_to_ns(0.0) == 0
     assert seconds_to_ns(1_700_000_000.25) == 1_700_000_000_250_000_000
@@ -370,7 +370,7 @@ def test_seconds_and_nanoseconds_convert_exactly() -> None:
 
 def test_a_field_without_count_is_one_value() -> None:
     """PointField's count defaults to 1, as in the message definition's usual use."""
-    from sgmos_tools.io.pointcloud2 import PointField
+    from sgmos_tools.io.ros.pointcloud2 import PointField
 
     c = cloud(n=3)
     packed = pack_cloud(c)

@@ -13,9 +13,9 @@ from sgmos_tools.pipelines.render import render
 from typer.testing import CliRunner
 
 from sgmos_tools.errors import ConfigError, StoreError
-from sgmos_tools.io.predictions import prepare_predictions_dir, write_prediction
 from sgmos_tools.sim import make_sequence
 from sgmos_tools.store import open_store
+from sgmos_tools.store.predictions import prepare_predictions_dir, write_prediction
 from sgmos_tools.viz.colors import MOVING_CLASS_RGB, MOVING_RGB
 
 SENSOR = "hdl64-512"

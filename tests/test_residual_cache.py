@@ -18,9 +18,9 @@ from typer.testing import CliRunner
 import sgmos_tools.projection.residual as numba_residual
 from sgmos_tools.models.checkpoint import load_checkpoint
 from sgmos_tools.models.residual import residual_images
-from sgmos_tools.residual_cache import RESIDUALS_DIR, cached_residuals, read_residuals, write_residuals
 from sgmos_tools.store import open_store
-from sgmos_tools.training.dataset import previous_index, scan_inputs
+from sgmos_tools.store.residuals import RESIDUALS_DIR, cached_residuals, read_residuals, write_residuals
+from sgmos_tools.store.windows import previous_index, scan_inputs
 
 runner = CliRunner()
 

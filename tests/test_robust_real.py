@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from sgmos_tools.ingest.point_times import sanitize_point_times
+from sgmos_tools.ingest.scan_checks import check_scan
 from sgmos_tools.io.kitti import read_bin
-from sgmos_tools.io.point_times import sanitize_point_times
-from sgmos_tools.scan_checks import check_scan
 from sgmos_tools.sensors import get_sensor
 
 

@@ -121,7 +121,7 @@ def test_every_later_stage_copes_with_empty_scans(bad_run, tmp_path):
 
 def test_check_scan_reasons_one_by_one():
     """Each reason on its own, at the limits (library layer; the expected counts are built, not computed)."""
-    from sgmos_tools.scan_checks import MIN_POINTS, RANGE_MARGIN, check_scan
+    from sgmos_tools.ingest.scan_checks import MIN_POINTS, RANGE_MARGIN, check_scan
     from sgmos_tools.sensors import get_sensor
 
     sensor = get_sensor(SENSOR)  # max_range 100 m

@@ -35,8 +35,8 @@ def test_constant_time_field_runs_to_a_full_store_labels_and_map_with_one_warnin
 
 # --- the sanitiser on each kind of time a driver sends (library layer; the truth is built, not computed) ---
 
-from sgmos_tools.io.point_times import MAX_SWEEP_S, deskew_fractions, sanitize_point_times  # noqa: E402
-from sgmos_tools.odometry import KissOdometry  # noqa: E402
+from sgmos_tools.ingest.odometry import KissOdometry  # noqa: E402
+from sgmos_tools.ingest.point_times import MAX_SWEEP_S, deskew_fractions, sanitize_point_times  # noqa: E402
 from sgmos_tools.sensors import get_sensor  # noqa: E402
 
 SWEEP = np.linspace(0.0, 0.0999, 1000)  # one 10 Hz sweep in firing order, seconds from the first firing

@@ -10,9 +10,9 @@ from geometric_fixtures import sim_sequence
 from sgmos_tools.cli.main import app
 from typer.testing import CliRunner
 
-from sgmos_tools.io.predictions import read_prediction
 from sgmos_tools.mapping.cloud_io import read_cloud
 from sgmos_tools.store import open_store
+from sgmos_tools.store.predictions import read_prediction
 
 runner = CliRunner()
 FRAMES = 16

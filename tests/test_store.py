@@ -57,7 +57,7 @@ def test_store_poses_times_manifest(store_dataset, kitti_seq):
 
 
 def test_dataset_poses_run_no_odometry(kitti_seq, tmp_path, monkeypatch):
-    from sgmos_tools import odometry
+    from sgmos_tools.ingest import odometry
 
     made = []
     real = odometry.KissOdometry

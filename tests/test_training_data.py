@@ -12,8 +12,9 @@ from training_fixtures import TINY, make_store, torch_one_thread  # noqa: F401 (
 
 from sgmos_tools.geometry import relative_pose
 from sgmos_tools.labels import to_mos
+from sgmos_tools.store.windows import scan_inputs
 from sgmos_tools.training.augment import FLIP_Y, Augmenter, conjugate_poses, rigid
-from sgmos_tools.training.dataset import MOSDataset, PointLabels, pixel_targets, scan_inputs
+from sgmos_tools.training.dataset import MOSDataset, PointLabels, pixel_targets
 from sgmos_tools.training.loss import MOSLoss, class_weights, lovasz_softmax
 
 
@@ -118,7 +119,7 @@ def test_random_augmentation_is_reproducible_and_drop_ignores_targets(store) -> 
 
 
 def test_confident_geometric_labels(store, tmp_path: Path) -> None:
-    from sgmos_tools.io.predictions import write_prediction
+    from sgmos_tools.store.predictions import write_prediction
 
     folder = tmp_path / "pred"
     folder.mkdir()

@@ -16,8 +16,8 @@ import numpy as np
 from ..errors import ConfigError
 from ..geometry import invert, relative_pose
 from ..labels import MOS_MOVING, MOS_STATIC
-from ..sensors import Sensor
-from ..store import SequenceStore
+from ..sensors.model import Sensor
+from ..store.reader import SequenceStore
 from .grow import grow_3d, grow_region
 from .normals import point_geometry, range_image_normals
 from .params import GeometricParams, neighbours

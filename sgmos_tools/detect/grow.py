@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..jit import numba
 from ..mapping.neighbours import within_radius
-from ..native_guards import native_array
+from ..native.guards import native_array
+from ..native.jit import numba
 
 
 @numba.njit(cache=True, nogil=True)

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from ..jit import numba
+from ..native.jit import numba
 
 
 def _neighbour(a: np.ndarray, drow: int, dcol: int) -> np.ndarray:
@@ -134,7 +134,7 @@ def point_geometry(
     """(range (N,) float64, normal (N, 3) float32) of each point: its pixel's normal, NaN off the image (row < 0).
     One compiled pass for what numpy did in five (norm, full, two masks, a fancy gather: 25 ms a 64 x 2048 scan);
     the range is sqrt((x^2 + y^2) + z^2), numpy's norm of a row to the last bit."""
-    from ..native_guards import native_array
+    from ..native.guards import native_array
 
     pts = native_array(xyz, "detector points", dtype=np.float64, shape=(None, 3))
     n = pts.shape[0]

@@ -10,11 +10,11 @@ from __future__ import annotations
 import numpy as np
 
 from ..geometry.compiled import apply_rigid, rigid_rows
-from ..jit import numba
+from ..native.jit import numba
 from ..projection.numba_fast import fast_uv, floor_uv
 from ..projection.numba_fast import pixel_libm as _pixel
 from ..projection.spherical import numpy_pixel
-from ..sensors import Sensor
+from ..sensors.model import Sensor
 
 _PIXEL = numpy_pixel()
 REFINE_BANDS = (2.0, 1.0, 1.0, 1.0, 0.5, 0.25)  # inlier band of each Gauss-Newton step, metres

@@ -13,11 +13,11 @@ from typing import NamedTuple
 import numpy as np
 
 from ..geometry.compiled import apply_rigid, rigid_rows
-from ..jit import numba
-from ..native_guards import native_array
+from ..native.guards import native_array
+from ..native.jit import numba
 from ..projection.numba_fast import fast_uv, floor_uv
 from ..projection.numba_fast import pixel_libm as _pixel
-from ..sensors import Sensor
+from ..sensors.model import Sensor
 
 NONE, FREE, HIT = 0, 1, 2
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..errors import InputError
 from .atomic import atomic_write_bytes
-from .ros_msgs import matrix_to_quaternion, quaternion_to_matrix
+from .ros.messages import matrix_to_quaternion, quaternion_to_matrix
 
 _TYPES = {("F", 4): "f4", ("F", 8): "f8", ("U", 1): "u1", ("U", 2): "u2", ("U", 4): "u4", ("I", 1): "i1"}
 _TYPES |= {("I", 2): "i2", ("I", 4): "i4", ("U", 8): "u8", ("I", 8): "i8"}

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from .atomic import atomic_write_text
-from .ros_msgs import matrix_to_quaternion
+from .ros.messages import matrix_to_quaternion
 
 
 def format_tum(times: np.ndarray, poses: np.ndarray) -> str:

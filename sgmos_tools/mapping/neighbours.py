@@ -16,8 +16,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import InputError
-from ..jit import numba
-from ..native_guards import native_array, positive
+from ..native.guards import native_array, positive
+from ..native.jit import numba
 
 _BITS = 21  # cell index bits per axis: 2 million cells of `radius` (100 km at 5 cm)
 _LIMIT = 1 << _BITS

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError
-from ..jit import numba
-from ..native_guards import native_array, same_length
+from ..native.guards import native_array, same_length
+from ..native.jit import numba
 
 _BITS = 21  # bits per axis in a packed key: +-2^20 voxels (about +-105 km at 0.1 m)
 _HALF = 1 << (_BITS - 1)

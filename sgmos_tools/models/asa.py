@@ -14,7 +14,8 @@ from __future__ import annotations
 import torch
 
 from ..projection.modes import pixel_function
-from ..sensors import Sensor
+from ..sensors.model import Sensor
+from .asa_grid import check_grid
 
 
 def _transform(xyz: torch.Tensor, T: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -26,15 +27,6 @@ def _transform(xyz: torch.Tensor, T: torch.Tensor) -> tuple[torch.Tensor, torch.
     for i in range(3):
         out.append(T[:, i, 0, None] * x + T[:, i, 1, None] * y + T[:, i, 2, None] * z + T[:, i, 3, None])
     return out[0], out[1], out[2]
-
-
-def check_grid(xyz_prev: torch.Tensor, T_prev_to_cur: torch.Tensor, sensor: Sensor) -> None:
-    """Refuse previous images not of the sensor's grid, or transforms not one (4, 4) per image (both forms)."""
-    B, _, H, W = xyz_prev.shape
-    if sensor.H != H or sensor.W != W:
-        raise ValueError(f"range image is {H}x{W} but the sensor {sensor.name!r} is {sensor.H}x{sensor.W}")
-    if T_prev_to_cur.shape != (B, 4, 4):
-        raise ValueError(f"T_prev_to_cur must be ({B}, 4, 4), got {tuple(T_prev_to_cur.shape)}")
 
 
 def asa_targets(

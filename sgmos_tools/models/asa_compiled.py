@@ -14,12 +14,12 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from ..jit import numba
+from ..native.jit import numba
 from ..projection.beams import table_args
 from ..projection.numba_beams import _pixel as _beam_pixel
 from ..projection.numba_fast import fast_uv, floor_uv, pixel_libm
-from ..sensors import Sensor
-from .asa import check_grid
+from ..sensors.model import Sensor
+from .asa_grid import check_grid
 
 NEAR_EDGE = -2  # target marker of a source the vectorised pass leaves to libm
 

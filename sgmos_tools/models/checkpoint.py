@@ -19,7 +19,7 @@ import torch
 from ..errors import CheckpointError, ConfigError
 from ..io.atomic import atomic_write_bytes
 from ..labels import MOS_NAMES, SEMANTIC_NAMES
-from ..sensors import Sensor
+from ..sensors.model import Sensor
 from .sgmos import SGMOS
 
 CHECKPOINT_FORMAT = "sgmos-checkpoint"

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from ..jit import numba
+from ..native.jit import numba
 from .knn import gaussian_window
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import torch
 
-from ..sensors import Sensor
+from ..sensors.model import Sensor
 from .asa import _transform, asa_targets, scatter_to_grid
 
 

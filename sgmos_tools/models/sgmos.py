@@ -15,7 +15,7 @@ from torch import nn
 
 from ..errors import ConfigError
 from ..labels import NUM_SEMANTIC
-from ..sensors import Sensor
+from ..sensors.model import Sensor
 from .asa import asa
 from .rangenet import RangeNet
 from .residual import residual_images
@@ -164,7 +164,7 @@ class SGMOS(nn.Module):
 
         ``features`` (B, S', n_semantic, H, W), S' >= the variant's feature scans: semantic features computed
         before (a sequence reuses the previous scan's); by default they are computed here from ``ranges``.
-        ``residuals`` (B, N, H, W), N >= the variant's: residual images cached in the store (residual_cache.py),
+        ``residuals`` (B, N, H, W), N >= the variant's: residual images cached in the store (store/residuals.py),
         the same numbers as computed here from ``ranges``.
         """
         self._check(ranges, rel_poses)
@@ -262,7 +262,7 @@ def variant_summary(
     ``params``: the whole network with every module trainable (as the paper counts); ``mos_params``: what
     ``train --stage mos`` trains (the semantic module frozen).
     """
-    from ..sensors import get_sensor
+    from ..sensors.presets import get_sensor
     from .salsanext import count_trainable
 
     with torch.device("meta"):

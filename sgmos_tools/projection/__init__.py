@@ -7,8 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
-from ..native_guards import native_array
-from ..sensors import Sensor
+from ..native.guards import native_array
+from ..sensors.model import Sensor
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from ..sensors import Sensor
+from ..sensors.model import Sensor
 
 BeamPixelFn = Callable[..., tuple[Any, Any, Any, Any]]
 

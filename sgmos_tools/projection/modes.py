@@ -9,7 +9,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from ..sensors import Sensor
+from ..sensors.model import Sensor
 from .beams import numpy_beam_pixel, table_args, torch_beam_pixel
 from .spherical import numpy_pixel, torch_pixel
 

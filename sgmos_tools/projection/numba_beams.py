@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from ..jit import numba
+from ..native.jit import numba
 from .beams import make_beam_pixel
 from .numba_kernel import _winners
 

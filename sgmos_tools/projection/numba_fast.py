@@ -13,7 +13,7 @@ import types
 
 import numpy as np
 
-from ..jit import numba
+from ..native.jit import numba
 from .spherical import make_spherical_pixel, scalar_ops
 
 #: pixels: a coordinate this close to an integer is recomputed with libm (the approximation errs < 1e-12 px)

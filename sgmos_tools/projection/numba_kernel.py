@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..jit import numba
+from ..native.jit import numba
 from .numba_fast import fast_uv, floor_uv
 from .numba_fast import pixel_libm as _pixel
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..sensors import Sensor
+from ..sensors.model import Sensor
 from . import project
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..jit import numba
+from ..native.jit import numba
 
 
 @numba.njit(cache=True)

@@ -16,8 +16,9 @@ import numpy as np
 
 from ..errors import ConfigError, InputError
 from ..geometry import invert
-from ..native_guards import native_array
-from ..sensors import Sensor, get_sensor
+from ..native.guards import native_array
+from ..sensors.model import Sensor
+from ..sensors.presets import get_sensor
 from .actor_batch import ActorBatch
 from .kernels import make_rays, make_rays_sweep, sensor_model
 from .meshes import Mesh

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..jit import numba
+from ..native.jit import numba
 
 # The moving rule: an actor counts as moving in a scan when it travels more than MOVING_MIN_DISPLACEMENT metres
 # during the scan period centred on the scan time (i.e. faster than 0.1 m/s on average over that sweep).

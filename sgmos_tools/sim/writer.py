@@ -21,7 +21,8 @@ from ..errors import ConfigError
 from ..io.atomic import atomic_write_text
 from ..io.kitti import lidar_to_camera, write_bin, write_calib, write_label, write_poses, write_times
 from ..io.source import Scan
-from ..sensors import Sensor, sensor_vendor
+from ..sensors.model import Sensor
+from ..sensors.presets import sensor_vendor
 from .lidar import Noise, Simulator
 from .scene import build_scene
 
@@ -189,7 +190,7 @@ def write_sequence(
 
 def mcap_layout(sensor: Sensor, point_fields: str = "auto") -> str:
     """The point layout of a simulated MCAP log (see :func:`write_sequence`); a driver layout needs beams."""
-    from ..io.point_layouts import LAYOUTS
+    from ..io.ros.point_layouts import LAYOUTS
 
     if point_fields == "auto":
         return sensor_vendor(sensor) or "generic"
@@ -202,7 +203,7 @@ def mcap_layout(sensor: Sensor, point_fields: str = "auto") -> str:
 
 def _write_mcap_frame(mcap: Any, layout: str, sim: Simulator, i: int, f: Any) -> None:
     """Frame ``f`` (scan ``i``) on the log: a driver layout gets the driver's rings and the log's epoch."""
-    from ..io.point_layouts import LOG_EPOCH_S, driver_ring
+    from ..io.ros.point_layouts import LOG_EPOCH_S, driver_ring
 
     if layout == "generic":
         scan = Scan(f"{i:06d}", f.points, f.stamp, labels=f.labels, point_times=f.point_times)
@@ -215,7 +216,7 @@ def _write_mcap_frame(mcap: Any, layout: str, sim: Simulator, i: int, f: Any) ->
 
 def _mcap_writer(path: Path, layout: str = "generic") -> Any:
     """The LOGS helper's McapScanWriter for a simulated log (points with labels and times, poses on /pose)."""
-    from ..io.mcap_log import McapScanWriter
+    from ..io.logs.mcap import McapScanWriter
 
     return McapScanWriter(path, topic="/points", frame_id="lidar", pose_topic="/pose", world_frame="map", layout=layout)
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..projection.modes import pixel_function
-from ..sensors import Sensor
+from ..sensors.model import Sensor
 
 FLIP_Y = np.diag([1.0, -1.0, 1.0, 1.0])
 

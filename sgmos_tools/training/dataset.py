@@ -14,28 +14,14 @@ import torch
 from torch.utils.data import Dataset
 
 from ..errors import ConfigError, InputError
-from ..geometry import relative_pose
 from ..io.kitti import read_label
 from ..labels import MOS_UNLABELED, NUM_SEMANTIC, to_mos, to_semantic20
-from ..residual_cache import read_residuals
-from ..store import SequenceStore
+from ..store.reader import SequenceStore
+from ..store.residuals import read_residuals
+from ..store.windows import scan_inputs
 from .augment import Augmenter
 
 GROUND_TRUTH = "ground-truth"
-
-
-def previous_index(t: int, k: int) -> int:
-    """The k-th previous scan of scan t; the first scans of a sequence use scan 0 (identity motion)."""
-    return max(t - k, 0)
-
-
-def scan_inputs(store: SequenceStore, t: int, n_scans: int = 2) -> tuple[np.ndarray, np.ndarray]:
-    """(S, 5, H, W) float32 stored range images (scan 0 = t, k = k-th previous) and (S-1, 4, 4) T_k^0 poses."""
-    idx = [previous_index(t, k) for k in range(n_scans)]
-    ranges = np.stack([np.asarray(store.range_image(i, mmap=True)) for i in idx]).astype(np.float32, copy=False)
-    T0 = store.pose(t)
-    poses = np.stack([relative_pose(T0, store.pose(i)) for i in idx[1:]]) if n_scans > 1 else np.zeros((0, 4, 4))
-    return ranges, poses.astype(np.float64)
 
 
 def pixel_targets(index: np.ndarray, point_classes: np.ndarray) -> np.ndarray:
@@ -131,7 +117,7 @@ class MOSDataset(Dataset):
         self.augment = augment
         if residuals and augment is not None:
             raise ConfigError("cached residuals describe the stored scans; with augmentation they are computed")
-        self.residuals = residuals  # cached residual images per sample (residual_cache.py), 0: none read
+        self.residuals = residuals  # cached residual images per sample (store/residuals.py), 0: none read
         # every k-th scan of each store (the paper's ablation subset, sampled at equal intervals); a sample's
         # previous scans stay the adjacent ones
         self.items = [(si, t) for si, s in enumerate(stores) for t in range(0, len(s), every)]
@@ -178,4 +164,4 @@ class MOSDataset(Dataset):
         return counts
 
 
-__all__ = ["GROUND_TRUTH", "MOSDataset", "PointLabels", "pixel_targets", "scan_inputs"]
+__all__ = ["GROUND_TRUTH", "MOSDataset", "PointLabels", "pixel_targets"]

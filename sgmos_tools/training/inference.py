@@ -14,9 +14,9 @@ import torch
 from torch.utils.data import DataLoader, Dataset
 
 from ..labels import MOS_MOVING, MOS_STATIC
-from ..residual_cache import cached_residuals, read_residuals
-from ..store import SequenceStore
-from .dataset import previous_index, scan_inputs
+from ..store.reader import SequenceStore
+from ..store.residuals import cached_residuals, read_residuals
+from ..store.windows import previous_index, scan_inputs
 
 
 class ScanInputs(Dataset):

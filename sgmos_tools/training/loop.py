@@ -101,7 +101,7 @@ class StageNet(nn.Module):
 
     def forward(self, ranges: torch.Tensor, poses: torch.Tensor, residuals: torch.Tensor | None = None) -> torch.Tensor:
         if self.stage == "mos":
-            if residuals is not None:  # cached in the store (residual_cache.py)
+            if residuals is not None:  # cached in the store (store/residuals.py)
                 return self.model.forward_logits(ranges, poses, residuals=residuals)
             return self.model.forward_logits(ranges, poses)
         return self.model.semantic.forward_logits(self.model.normalise(ranges[:, 0]))

@@ -10,8 +10,10 @@ import numpy as np
 
 from ..errors import StoreError
 from ..projection import project
-from ..sensors import Sensor, get_sensor
-from ..store import ScanRecord, SequenceStore, StoreWriter, open_store
+from ..sensors.model import Sensor
+from ..sensors.presets import get_sensor
+from ..store.reader import SequenceStore, open_store
+from ..store.writer import ScanRecord, StoreWriter
 
 
 def simulated_store(
@@ -19,7 +21,7 @@ def simulated_store(
 ) -> SequenceStore:
     """Render ``frames`` scans of the simulated town of ``seed`` into a store at ``out`` (reused when complete)."""
     from ..sim import Simulator, build_scene
-    from ..store import params_digest
+    from ..store.manifest import params_digest
 
     sens = get_sensor(sensor)
     params = {"source": f"sgmos_tools.sim seed {seed}", "frames": frames}

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..store import SequenceStore
+from ..store.reader import SequenceStore
 from .colors import MOVING_CLASS_RGB, MOVING_RGB
 from .labels import LabelFn, is_moving
 

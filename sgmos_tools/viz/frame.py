@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..store import SequenceStore
+from ..store.reader import SequenceStore
 from .colors import EMPTY_RGB, MOVING_RGB, STATIC_RGB, semantic_rgb, turbo
 from .labels import LabelFn, is_moving
 

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError, StoreError
-from ..io.predictions import prediction_path, read_prediction
-from ..store import SequenceStore
+from ..store.predictions import prediction_path, read_prediction
+from ..store.reader import SequenceStore
 
 LabelFn = Callable[[int], np.ndarray]
 

@@ -1,0 +1,24 @@
+"""What a segmentation run did (both methods): scans, moving and total points, skipped scans, time, folder."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+
+@dataclass
+class SegmentResult:
+    scans: int
+    moving_points: int
+    total_points: int
+    skipped: int
+    seconds: float
+    out_dir: Path
+
+    @property
+    def moving_fraction(self) -> float:
+        return self.moving_points / max(self.total_points, 1)
+
+    @property
+    def scans_per_second(self) -> float:
+        return (self.scans - self.skipped) / max(self.seconds, 1e-9)

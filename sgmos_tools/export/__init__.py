@@ -1,0 +1,1 @@
+"""Results where users look: a Foxglove layout for exported logs, and labelled point clouds (PLY / PCD) of scans."""

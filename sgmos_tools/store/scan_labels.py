@@ -1,0 +1,76 @@
+"""Which points of a store's scans are moving: from the ground truth, the store's predictions or any predictions
+folder (SemanticKITTI raw labels: semantic 251..259 = moving), and, for --movable-only, their semantic classes."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ConfigError, InputError, StoreError
+from ..io.kitti import read_label
+from ..labels import MOVABLE_RAW, PRED_MOVING, PRED_STATIC, is_moving_raw, semantic_of
+from .reader import SequenceStore
+
+GROUND_TRUTH, PREDICTIONS = "ground-truth", "predictions"
+_MOVABLE_LUT = np.zeros(1 << 16, dtype=bool)
+_MOVABLE_LUT[list(MOVABLE_RAW)] = True
+_MOS_ONLY = np.zeros(1 << 16, dtype=bool)  # values that carry no semantics: unlabeled, 9 static, 251 moving
+_MOS_ONLY[[0, PRED_STATIC, PRED_MOVING]] = True
+
+
+class ScanLabels:
+    """Raw labels of every scan of ``store`` from one source: 'ground-truth', 'predictions' or a folder."""
+
+    def __init__(self, store: SequenceStore, source: str | Path, *, what: str = "--labels") -> None:
+        self.store = store
+        text = str(source)
+        if text == GROUND_TRUTH:
+            if not store.has_labels:
+                raise StoreError(store.root, "has no ground-truth labels; use --labels predictions or a folder")
+            self.kind, self.folder = GROUND_TRUTH, store.root / "labels"
+        elif text == PREDICTIONS:
+            self.kind, self.folder = PREDICTIONS, store.predictions_dir
+            if not self.folder.is_dir():
+                raise InputError(self.folder, "no predictions; run `sgmos-tools segment STORE` first")
+        else:
+            folder = Path(text)
+            if not folder.is_dir():
+                raise ConfigError(
+                    f"{what} must be 'predictions', 'ground-truth' or a folder of .label files; "
+                    f"{text!r} is none of these"
+                )
+            self.kind, self.folder = "folder", folder
+
+    def describe(self) -> str:
+        return self.kind if self.kind != "folder" else str(self.folder)
+
+    def path(self, i: int) -> Path:
+        return self.folder / f"{self.store.names[i]}.label"
+
+    def check(self, frames: Sequence[int]) -> None:
+        """Fail before any work when a scan of ``frames`` has no label file (no half-built map)."""
+        missing = [i for i in frames if not self.path(i).is_file()]
+        if missing:
+            more = f" (and {len(missing) - 1} more scans)" if len(missing) > 1 else ""
+            hint = "; run `sgmos-tools segment` first" if self.kind == PREDICTIONS else ""
+            raise InputError(self.path(missing[0]), f"label file not found{more}{hint}")
+
+    def raw(self, i: int) -> np.ndarray:
+        return read_label(self.path(i), expected=self.store.num_points(i))
+
+
+def moving_mask(raw: np.ndarray) -> np.ndarray:
+    """Points labelled moving (semantic 251..259)."""
+    return is_moving_raw(raw)
+
+
+def has_semantics(raw: np.ndarray) -> bool:
+    """True when the labels name semantic classes, not only unlabeled / 9 static / 251 moving."""
+    return bool(raw.size) and not bool(_MOS_ONLY[semantic_of(raw)].all())
+
+
+def movable_mask(raw: np.ndarray) -> np.ndarray:
+    """Points whose semantic class can move (labels.MOVABLE_RAW: vehicles, people, riders, moving classes)."""
+    return _MOVABLE_LUT[semantic_of(raw)]
