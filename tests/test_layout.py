@@ -153,3 +153,18 @@ def test_every_package_says_what_lives_there() -> None:
         if is_pkg and not ast.get_docstring(ast.parse(path.read_text()))
     ]
     assert not missing, f"packages without a docstring: {missing}"
+
+
+def test_the_tests_import_this_checkout() -> None:
+    """The library, the command line and the pipelines all come from this repository, whatever else is installed:
+    sgmos_tools/cli and sgmos_tools/pipelines are links to the top-level folders, found before any installed copy."""
+    import sgmos_tools
+    import sgmos_tools.cli.main
+    import sgmos_tools.pipelines.segment
+
+    assert Path(sgmos_tools.__file__).resolve() == ROOT / "sgmos_tools" / "__init__.py"
+    assert Path(sgmos_tools.cli.main.__file__).resolve() == ROOT / "cli" / "main.py"
+    assert Path(sgmos_tools.pipelines.segment.__file__).resolve() == ROOT / "pipelines" / "segment.py"
+    for name in ("cli", "pipelines"):
+        link = ROOT / "sgmos_tools" / name
+        assert link.is_symlink() and link.resolve() == ROOT / name
