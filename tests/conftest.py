@@ -13,6 +13,8 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
+# the CLI runs in subprocesses too: they import this checkout, wherever they start and whatever else is installed
+os.environ["PYTHONPATH"] = os.pathsep.join([str(REPO), *filter(None, [os.environ.get("PYTHONPATH")])])
 TEST_DATA = Path(
     os.environ.get("SGMOS_TEST_DATA") or os.environ.get("SGMOS_SHARED_DATA") or REPO.parent / "shared" / "data"
 )

@@ -168,3 +168,15 @@ def test_the_tests_import_this_checkout() -> None:
     for name in ("cli", "pipelines"):
         link = ROOT / "sgmos_tools" / name
         assert link.is_symlink() and link.resolve() == ROOT / name
+
+
+def test_subprocesses_import_this_checkout(tmp_path: Path) -> None:
+    """A CLI run in a fresh interpreter started elsewhere still loads this checkout (conftest sets PYTHONPATH)."""
+    import subprocess
+    import sys
+
+    code = "import sgmos_tools.cli.main as m, sgmos_tools.store as s; print(m.__file__); print(s.__file__)"
+    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, check=True)
+    cli_file, store_file = (Path(line).resolve() for line in out.stdout.split())
+    assert cli_file == ROOT / "cli" / "main.py"
+    assert store_file == ROOT / "sgmos_tools" / "store" / "__init__.py"
