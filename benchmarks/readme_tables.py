@@ -1,11 +1,12 @@
-"""The README's figure tables, generated from the benchmarks' JSON output so that they cannot go stale.
+"""The documentation's figure tables, generated from the benchmarks' JSON output so that they cannot go stale.
 
-Each generated block sits between ``<!-- BEGIN table:NAME -->`` and ``<!-- END table:NAME -->`` in README.md and is
-rendered from ``benchmarks/results/NAME.json`` (written by the benchmark named in the block's footer). This script
-is the one place that formats those tables: rerun the benchmark, then
+Each generated block sits between ``<!-- BEGIN table:NAME -->`` and ``<!-- END table:NAME -->`` in README.md or any
+page under docs/, and is rendered from ``benchmarks/results/NAME.json`` (written by the benchmark named in the
+block's footer). This script is the one place that formats those tables: rerun the benchmark, then
 
-    python benchmarks/readme_tables.py            # rewrite the blocks in README.md
-    python benchmarks/readme_tables.py --check    # exit 1 when README.md differs from the JSON (tests use this)
+    python benchmarks/readme_tables.py            # rewrite the blocks in README.md and docs/**/*.md
+    python benchmarks/readme_tables.py --check    # exit 1 when any of them differs from the JSON (tests use this)
+    python benchmarks/readme_tables.py FILE.md    # only these files
 """
 
 from __future__ import annotations
@@ -88,33 +89,46 @@ def render(text: str, results: Path = RESULTS) -> str:
     def one(m: re.Match[str]) -> str:
         name = m["name"]
         if name not in RENDERERS:
-            raise SystemExit(f"README block table:{name}: no renderer in benchmarks/readme_tables.py")
+            raise SystemExit(f"block table:{name}: no renderer in benchmarks/readme_tables.py")
         path = results / f"{name}.json"
         if not path.is_file():
-            raise SystemExit(f"README block table:{name}: {path} not found; run its benchmark with --json-out")
+            raise SystemExit(f"block table:{name}: {path} not found; run its benchmark with --json-out")
         body = RENDERERS[name](json.loads(path.read_text()))
         return f"{m.group(1)}{body}{m.group(4)}"
 
     return BLOCK.sub(one, text)
 
 
+def documents(root: Path = ROOT) -> list[Path]:
+    """The files whose generated blocks this script keeps: README.md and every Markdown page under docs/."""
+    return [root / "README.md", *sorted((root / "docs").rglob("*.md"))]
+
+
+def stale(paths: list[Path], results: Path = RESULTS) -> list[Path]:
+    """Those of ``paths`` whose generated blocks differ from what the JSON in ``results`` renders."""
+    return [path for path in paths if render(path.read_text(), results) != path.read_text()]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--readme", type=Path, default=ROOT / "README.md")
-    ap.add_argument("--check", action="store_true", help="only check; exit 1 when the README is stale")
+    ap.add_argument("files", nargs="*", type=Path, help="Markdown files (default: README.md and docs/**/*.md)")
+    ap.add_argument("--check", action="store_true", help="only check; exit 1 when any file is stale")
     a = ap.parse_args()
-    old = a.readme.read_text()
-    new = render(old)
+    paths = a.files or documents()
     if a.check:
-        if new != old:
-            print(f"{a.readme}: generated tables are stale; run python benchmarks/readme_tables.py", file=sys.stderr)
-            sys.exit(1)
-        return
-    if new != old:
-        tmp = a.readme.with_name(f".{a.readme.name}.tmp")
-        tmp.write_text(new)
-        tmp.replace(a.readme)
-    print(f"{a.readme}: {len(BLOCK.findall(new))} generated blocks", file=sys.stderr)
+        old = stale(paths)
+        for path in old:
+            print(f"{path}: generated tables are stale; run python benchmarks/readme_tables.py", file=sys.stderr)
+        sys.exit(1 if old else 0)
+    for path in paths:
+        old_text = path.read_text()
+        new = render(old_text)
+        if new != old_text:
+            tmp = path.with_name(f".{path.name}.tmp")
+            tmp.write_text(new)
+            tmp.replace(path)
+        if blocks := len(BLOCK.findall(new)):
+            print(f"{path}: {blocks} generated blocks", file=sys.stderr)
 
 
 if __name__ == "__main__":

@@ -1,10 +1,12 @@
-"""README figure tables are generated from the benchmarks' JSON by one script: the README must match it, and the
-script rewrites only what lies between a block's markers."""
+"""The figure tables of the README and the docs/ pages are generated from the benchmarks' JSON by one script: every
+page must match it (`--check` covers them all), and the script rewrites only what lies between a block's markers."""
 
 from __future__ import annotations
 
 import importlib.util
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -21,9 +23,29 @@ def _script():
 
 def test_readme_tables_match_the_benchmark_json() -> None:
     mod = _script()
-    text = (ROOT / "README.md").read_text()
-    assert {m["name"] for m in mod.BLOCK.finditer(text)} == {"map-scores", "threads", "model-facts"}
-    assert mod.render(text) == text, "stale README tables: run python benchmarks/readme_tables.py"
+    docs = mod.documents()
+    assert docs[0] == ROOT / "README.md" and set(docs[1:]) == set((ROOT / "docs").rglob("*.md"))
+    names = [m["name"] for path in docs for m in mod.BLOCK.finditer(path.read_text())]
+    assert sorted(names) == ["map-scores", "model-facts", "threads"]  # each table once, wherever it lives
+    assert mod.stale(docs) == [], "stale tables: run python benchmarks/readme_tables.py"
+
+
+def test_check_covers_every_page(tmp_path: Path) -> None:
+    mod = _script()
+    (tmp_path / "model-facts.json").write_text((ROOT / "benchmarks" / "results" / "model-facts.json").read_text())
+    (tmp_path / "docs" / "topic").mkdir(parents=True)
+    block = "<!-- BEGIN table:model-facts -->\nold table\n<!-- END table:model-facts -->\n"
+    (tmp_path / "README.md").write_text("# front page, no blocks\n")
+    (tmp_path / "docs" / "index.md").write_text(mod.render(block, tmp_path))
+    (tmp_path / "docs" / "topic" / "page.md").write_text(block)
+    docs = mod.documents(tmp_path)
+    assert docs == [tmp_path / "README.md", tmp_path / "docs" / "index.md", tmp_path / "docs" / "topic" / "page.md"]
+    assert mod.stale(docs, tmp_path) == [tmp_path / "docs" / "topic" / "page.md"]
+
+
+def test_check_passes_on_the_repository() -> None:
+    done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "readme_tables.py"), "--check"], check=False)
+    assert done.returncode == 0
 
 
 def test_render_rewrites_only_inside_the_markers(tmp_path: Path) -> None:
