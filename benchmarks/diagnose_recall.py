@@ -3,7 +3,7 @@ by whether the point won its pixel, and how many missed points sit on objects wi
 
 Simulates one sequence firing the sensor's beam table (one pose per scan), preprocesses it at the table's uniform
 image (``--width`` columns, like bench_sensors.py) with the dataset's poses and runs the detector in-process
-(``--geo key=value`` overrides). The tuning figures of detector version 7 (README, cross-sensor section) come from
+(``--geo key=value`` overrides). The tuning figures of detector version 7 (docs/sensors.md) come from
 
     python benchmarks/diagnose_recall.py --sensor vlp32c-beams --seed 0 --frames 20
     python benchmarks/diagnose_recall.py --sensor hdl64e-beams --seed 0 --frames 20 --geo grow_radius=0 dense_columns=0
@@ -18,11 +18,11 @@ import json
 from pathlib import Path
 
 import numpy as np
-from sgmos_tools.pipelines.preprocess import preprocess_input
 
 from sgmos_tools import get_sensor
 from sgmos_tools.detect import GeometricDetector, GeometricParams, parse_overrides
 from sgmos_tools.labels import MOS_MOVING, to_mos
+from sgmos_tools.pipelines.preprocess import preprocess_input
 from sgmos_tools.sim.writer import write_sequence
 from sgmos_tools.store import SequenceStore
 

@@ -63,7 +63,10 @@ ThreadsOpt = Annotated[
     int,
     typer.Option(
         "--threads",
-        help="Torch CPU threads (0: torch's default, one per core). 1 was fastest on a busy 2-core machine (README).",
+        help=(
+            "Torch CPU threads (0: torch's default, one per core). 1 was fastest on a busy 2-core machine "
+            "(docs/network.md)."
+        ),
     ),
 ]
 

@@ -1,5 +1,5 @@
 """Hypothesis strategies for the fuzz catalogue (issue 11): scans, point times and PointCloud2 layouts built from
-the ingredients real logs contain. Listed in the README's "Robust inputs" section."""
+the ingredients real logs contain. Listed in docs/robust.md."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """The packaged demo checkpoint on simulated sequences it never saw (their towns and traffic come from other seeds):
-segment, then evaluate, gives the moving IoU stated in the README (section training), on scans fired by a real beam
+segment, then evaluate, gives the moving IoU stated in docs/network.md, on scans fired by a real beam
 table as a user would simulate and preprocess them, and on the old grid-fired scans."""
 
 from __future__ import annotations
@@ -7,19 +7,19 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from sgmos_tools.pipelines.evaluate import evaluate_predictions
-from sgmos_tools.pipelines.preprocess import preprocess_input
-from sgmos_tools.pipelines.segment import segment_store
 from training_fixtures import torch_one_thread  # noqa: F401 (autouse fixture)
 
 from sgmos_tools.models.checkpoint import load_checkpoint
+from sgmos_tools.pipelines.evaluate import evaluate_predictions
+from sgmos_tools.pipelines.preprocess import preprocess_input
+from sgmos_tools.pipelines.segment import segment_store
 from sgmos_tools.sim.writer import write_sequence
 from sgmos_tools.training.demo import demo_checkpoint
 from sgmos_tools.training.simdata import simulated_store
 
-# README, section training. Both figures are deterministic on one machine; the tolerance allows for float rounding
+# docs/network.md. Both figures are deterministic on one machine; the tolerance allows for float rounding
 # between machines; a change of the simulator's towns, traffic or beam tables would move them more and must update
-# the README. (1) Seed 7 fired by the HDL-64E beam table, scans 0..7, as `simulate --sensor hdl64e-beams` and
+# docs/network.md. (1) Seed 7 fired by the HDL-64E beam table, scans 0..7, as `simulate --sensor hdl64e-beams` and
 # `preprocess --sensor hdl64-512 --poses dataset --force` give them: moving IoU 20.9 % (the previous, grid-trained
 # checkpoint: 14.5 %). (2) Seed 21 grid-fired (hdl64-512, the old simulator mode), scans 0..11: 51.0 % (the
 # previous checkpoint, trained on that mode: 58.0 %).

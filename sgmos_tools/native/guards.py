@@ -4,7 +4,7 @@ Native code does not raise on a bad array: KISS-ICP / Sophus abort the process o
 compiled without bounds checks (a wrong shape reads or writes out of bounds), and Open3D's searches are
 undefined on NaN. Every wrapper that calls one passes its arrays through :func:`native_array`, which gives a
 C-contiguous array of the kernel's dtype or raises :class:`InputError` (a one-line error, never a signal).
-The list of calls and what each checks is in the README section "Robust inputs".
+The list of calls and what each checks is in docs/robust.md.
 """
 
 from __future__ import annotations

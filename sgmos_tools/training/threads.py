@@ -1,7 +1,8 @@
 """How many CPU threads torch uses: one command-line option for every command that runs the network.
 
 On the development machine (2 shared cores, other jobs running) one intra-op thread was faster than torch's
-default of one per core: OpenMP threads waiting for each other spin through scheduler slices (README, "threads").
+default of one per core: OpenMP threads waiting for each other spin through scheduler slices (docs/network.md,
+"threads").
 """
 
 from __future__ import annotations
