@@ -18,10 +18,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from sgmos_tools.pipelines.segment_geometric import segment_geometric
 
 from sgmos_tools.evaluation.mos import ConfusionMOS
 from sgmos_tools.labels import MOS_MOVING, MOS_STATIC, MOVABLE_RAW, semantic_of, to_mos
+from sgmos_tools.pipelines.segment_geometric import segment_geometric
 from sgmos_tools.store import SequenceStore
 
 # the tuning grid (seeds 0-1): each setting overrides the defaults
@@ -49,9 +49,8 @@ def simulated_kitti(raw: Path, seed: int, frames: int, sensor: str) -> Path:
 
 def simulated_store(work: Path, seed: int, frames: int, sensor: str, poses: str) -> SequenceStore:
     """Simulate (once per seed) and preprocess with the given pose source (resumes when already there)."""
-    from sgmos_tools.pipelines.preprocess import preprocess_source
-
     from sgmos_tools.io.kitti_source import KittiSequence
+    from sgmos_tools.pipelines.preprocess import preprocess_source
     from sgmos_tools.sensors import get_sensor
 
     raw = simulated_kitti(work / f"sim-{seed}-{frames}-{sensor}", seed, frames, sensor)

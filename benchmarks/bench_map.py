@@ -110,7 +110,6 @@ def scores_table(root: Path, frames: int, sensor: str, seed: int, json_out: Path
     from sgmos_tools.pipelines.build_map import build_map
     from sgmos_tools.pipelines.evaluate_map import evaluate_map
     from sgmos_tools.pipelines.segment_geometric import segment_geometric
-
     from sgmos_tools.store import open_store
 
     make_store(root, frames, sensor, seed)
@@ -144,7 +143,6 @@ def peak_rss_mb() -> float:
 def run_one(store_path: Path, count: int, voxel: float, out: Path) -> dict:
     """One build-map over the first ``count`` scans, in this process."""
     from sgmos_tools.pipelines.build_map import build_map
-
     from sgmos_tools.store import open_store
 
     store = open_store(store_path)

@@ -21,10 +21,10 @@ def main() -> None:
     args = ap.parse_args()
 
     import numpy as np
-    from sgmos_tools.pipelines.preprocess import preprocess_source
 
     from sgmos_tools import get_sensor, project
     from sgmos_tools.io.open import open_sources
+    from sgmos_tools.pipelines.preprocess import preprocess_source
 
     project(np.ones((4, 4), np.float32), get_sensor(args.sensor))  # load the compiled kernel first
     sensor = get_sensor(args.sensor)

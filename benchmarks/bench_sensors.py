@@ -29,10 +29,10 @@ from pathlib import Path
 from typing import Any
 
 from bench_geometric import map_scores, score
-from sgmos_tools.pipelines.preprocess import preprocess_input
-from sgmos_tools.pipelines.segment_geometric import segment_geometric
 
 from sgmos_tools import get_sensor
+from sgmos_tools.pipelines.preprocess import preprocess_input
+from sgmos_tools.pipelines.segment_geometric import segment_geometric
 from sgmos_tools.projection import project
 from sgmos_tools.sim import Simulator, build_scene
 from sgmos_tools.sim.writer import write_sequence
@@ -58,7 +58,6 @@ def network_iou(src: Path, out_root: Path, beams: int, poses_kw: dict[str, Any])
     if beams != 64:
         return None
     from sgmos_tools.pipelines.segment import segment_store
-
     from sgmos_tools.training.demo import demo_checkpoint
 
     (res,) = preprocess_input(src, out_root, sensor="hdl64-512", workers=1, force=True, **poses_kw)

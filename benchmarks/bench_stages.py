@@ -48,7 +48,6 @@ def main() -> None:
     from sgmos_tools.pipelines.evaluate_map import evaluate_map
     from sgmos_tools.pipelines.preprocess import preprocess_input
     from sgmos_tools.pipelines.segment_geometric import segment_geometric
-
     from sgmos_tools.sim.writer import make_sequence
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])

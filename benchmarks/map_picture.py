@@ -24,10 +24,10 @@ def main() -> None:
     ap.add_argument("--dilate", type=float, default=0.3)
     a = ap.parse_args()
     from PIL import Image, ImageDraw
-    from sgmos_tools.pipelines.build_map import build_map
 
     from sgmos_tools.mapping.cloud_io import read_cloud
     from sgmos_tools.mapping.preview import render_birdseye
+    from sgmos_tools.pipelines.build_map import build_map
 
     with tempfile.TemporaryDirectory() as tmp:
         raw = Path(tmp) / "raw.ply"

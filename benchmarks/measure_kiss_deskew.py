@@ -16,11 +16,11 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from sgmos_tools.pipelines.preprocess import preprocess_source
 
 from sgmos_tools import get_sensor
 from sgmos_tools.geometry import invert
 from sgmos_tools.io.source import Scan
+from sgmos_tools.pipelines.preprocess import preprocess_source
 from sgmos_tools.sim import Simulator, build_scene
 from sgmos_tools.sim.lidar import Noise
 

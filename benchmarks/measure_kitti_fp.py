@@ -17,11 +17,11 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
-from sgmos_tools.pipelines.preprocess import preprocess_input
 
 from sgmos_tools.detect import GeometricDetector, GeometricParams, parse_overrides
 from sgmos_tools.io.kitti import read_label
 from sgmos_tools.labels import MOS_MOVING, RAW_NAMES, to_mos
+from sgmos_tools.pipelines.preprocess import preprocess_input
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -214,9 +214,9 @@ def main() -> None:
     args = ap.parse_args()
 
     import torch
-    from sgmos_tools.pipelines.progress import NullProgress
 
     from sgmos_tools.models.variants import PAPER_ROWS, get_variant
+    from sgmos_tools.pipelines.progress import NullProgress
     from sgmos_tools.training.simdata import simulated_store
 
     torch.set_num_threads(args.threads)

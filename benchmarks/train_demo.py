@@ -46,9 +46,8 @@ def parse_spec(spec: str) -> tuple[str, int]:
 def fired_store(work: Path, fire: str, seed: int, frames: int, sensor: str) -> Any:
     """Fire ``fire`` through the town of ``seed`` (``frames`` scans) and preprocess it into ``sensor``'s image
     with the exact poses; a complete store from an earlier run is reused."""
-    from sgmos_tools.pipelines.preprocess import preprocess_input
-
     from sgmos_tools.errors import StoreError
+    from sgmos_tools.pipelines.preprocess import preprocess_input
     from sgmos_tools.sim.writer import write_sequence
     from sgmos_tools.store import open_store
 
@@ -104,9 +103,8 @@ def record_simulation(src: Path, dst: Path, args: argparse.Namespace) -> None:
 
 def report(args: argparse.Namespace, checkpoints: dict[str, Path]) -> dict[str, Any]:
     """Moving IoU / precision / recall of each checkpoint per report sensor, pooled over the held-out seeds."""
-    from sgmos_tools.pipelines.segment import segment_store
-
     from sgmos_tools.evaluation.mos import ConfusionMOS
+    from sgmos_tools.pipelines.segment import segment_store
     from sgmos_tools.store.predictions import read_prediction
 
     trained = {parse_spec(s)[0] for s in args.train}
@@ -178,6 +176,7 @@ def main() -> None:
         raise SystemExit(f"error: report seeds {sorted(held)} are also training or validation seeds")
 
     import torch
+
     from sgmos_tools.pipelines.progress import RichProgress
 
     torch.set_num_threads(args.threads)

@@ -58,11 +58,10 @@ def evaluate_map(
       sgmos-tools evaluate-map map-raw.ply --gt stores/08 --json
       sgmos-tools evaluate-map scene/sgmos_output.pcd --gt-cloud scene/gt_cloud.pcd     # DynamicMap_Benchmark
     """
+    from sgmos_tools.errors import ConfigError
     from sgmos_tools.pipelines.evaluate_map import evaluate_map as run
     from sgmos_tools.pipelines.executor import run_one
     from sgmos_tools.pipelines.progress import RichProgress
-
-    from sgmos_tools.errors import ConfigError
 
     if radius <= 0:
         raise ConfigError(f"--radius must be positive, got {radius}")

@@ -50,7 +50,6 @@ def import_weights(
       sgmos-tools import-weights model_salsanext_residual_8/SalsaNext_valid_best --out lmnet8.pt
     """
     from sgmos_tools.pipelines.import_weights import import_weights as run
-
     from sgmos_tools.training.threads import set_threads
 
     set_threads(threads)

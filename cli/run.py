@@ -82,10 +82,9 @@ def run(
       sgmos-tools run data/semantickitti --sequence 08 --model sgmos.pt --out runs/08
       sgmos-tools run data/semantickitti --sequence all --executor ray --out runs/kitti
     """
+    from sgmos_tools.detect import parse_overrides
     from sgmos_tools.pipelines.progress import RichProgress
     from sgmos_tools.pipelines.run import run_all
-
-    from sgmos_tools.detect import parse_overrides
     from sgmos_tools.training.threads import set_threads
 
     set_threads(threads)

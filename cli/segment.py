@@ -64,7 +64,6 @@ def segment(
     """
     from sgmos_tools.pipelines.progress import RichProgress
     from sgmos_tools.pipelines.segment import segment as run_segment
-
     from sgmos_tools.training.threads import set_threads
 
     set_threads(threads)

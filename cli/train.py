@@ -108,7 +108,6 @@ def train(
     from sgmos_tools.pipelines.progress import RichProgress
     from sgmos_tools.pipelines.train import VAL_METRIC
     from sgmos_tools.pipelines.train import train as run_train
-
     from sgmos_tools.training.distributed import world_from_env
     from sgmos_tools.training.threads import set_threads
 

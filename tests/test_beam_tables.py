@@ -166,8 +166,9 @@ def test_bad_ouster_metadata_names_the_file(ouster_root, tmp_path):
 
 
 def test_cli_refuses_bad_metadata_in_one_line(ouster_root, tmp_path):
-    from sgmos_tools.cli.main import app
     from typer.testing import CliRunner
+
+    from sgmos_tools.cli.main import app
 
     bad = tmp_path / "meta.json"
     bad.write_text(json.dumps({"beam_altitude_angles": [1.0, 0.0], "data_format": {"pixels_per_column": 2}}))

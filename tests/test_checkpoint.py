@@ -9,14 +9,14 @@ import numpy as np
 import pytest
 import torch
 from network_fixtures import one_torch_thread  # noqa: F401 (autouse)
-from sgmos_tools.cli.main import app
-from sgmos_tools.pipelines.import_weights import import_weights
 from typer.testing import CliRunner
 
+from sgmos_tools.cli.main import app
 from sgmos_tools.errors import CheckpointError, InputError
 from sgmos_tools.models.checkpoint import CHECKPOINT_VERSION, checkpoint_dict, load_checkpoint, save_checkpoint
 from sgmos_tools.models.salsanext import SalsaNext
 from sgmos_tools.models.sgmos import SGMOS
+from sgmos_tools.pipelines.import_weights import import_weights
 from sgmos_tools.sensors import Sensor
 
 SENSOR = Sensor("tiny", 16, 128, 15.0, -15.0, means=(10.0, 1.0, 0.5, -1.0, 0.3), stds=(9.0, 8.0, 7.0, 1.0, 0.2))

@@ -7,10 +7,10 @@ import subprocess
 import sys
 
 import pytest
-from sgmos_tools.cli.main import app
 from typer.testing import CliRunner
 
 from sgmos_tools import __version__
+from sgmos_tools.cli.main import app
 
 runner = CliRunner()
 

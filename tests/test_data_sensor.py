@@ -5,11 +5,11 @@ from __future__ import annotations
 import json
 
 import pytest
-from sgmos_tools.cli.main import app
-from sgmos_tools.pipelines.preprocess import preprocess_input
 from typer.testing import CliRunner
 
+from sgmos_tools.cli.main import app
 from sgmos_tools.errors import ConfigError
+from sgmos_tools.pipelines.preprocess import preprocess_input
 from sgmos_tools.sim import make_sequence
 from sgmos_tools.store import SequenceStore
 

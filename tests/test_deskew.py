@@ -110,7 +110,6 @@ class _MovingSource:
 
 def test_preprocess_deskews_with_dataset_poses_and_keeps_raw_points(tmp_path):
     from sgmos_tools.pipelines.preprocess import preprocess_source
-
     from sgmos_tools.sensors import get_sensor
 
     xi = np.array([4.0, 0.1, 0.0, 0.0, 0.0, 0.5])  # 4 m/s forward, turning 0.5 rad/s
@@ -175,7 +174,6 @@ def test_kiss_icp_poses_deskew_the_stored_scans(tmp_path):
     raw, 0.066 m deskewed (ratio 0.21; per scan 0.03-0.36 while KISS-ICP's velocity settles over the first scans).
     """
     from sgmos_tools.pipelines.preprocess import preprocess_source
-
     from sgmos_tools.sensors import get_sensor
     from sgmos_tools.sim import Simulator, build_scene
     from sgmos_tools.sim.lidar import Noise

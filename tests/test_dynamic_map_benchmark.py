@@ -11,11 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 from map_fixtures import MOVING_CAR, pose_at, world_scan
-from sgmos_tools.cli.main import app
-from sgmos_tools.pipelines.evaluate_map import evaluate_gt_cloud
 from typer.testing import CliRunner
 
+from sgmos_tools.cli.main import app
 from sgmos_tools.io.dynamic_map import DynamicMapScene
+from sgmos_tools.pipelines.evaluate_map import evaluate_gt_cloud
 
 N_SCANS = 8
 

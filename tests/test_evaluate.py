@@ -7,13 +7,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from sgmos_tools.cli.main import app
-from sgmos_tools.pipelines.evaluate import evaluate_predictions
 from training_fixtures import make_store, torch_one_thread  # noqa: F401 (autouse fixture)
 from typer.testing import CliRunner
 
+from sgmos_tools.cli.main import app
 from sgmos_tools.errors import InputError
 from sgmos_tools.io.kitti import write_label
+from sgmos_tools.pipelines.evaluate import evaluate_predictions
 
 S, M = 9, 251
 runner = CliRunner()

@@ -8,7 +8,10 @@ import sys
 from pathlib import Path
 
 import pytest
+from typer.testing import CliRunner
+
 from sgmos_tools.cli.main import app
+from sgmos_tools.errors import ConfigError, InputError
 from sgmos_tools.pipelines.executor import (
     FAULT_ENV,
     ProcessExecutor,
@@ -18,9 +21,6 @@ from sgmos_tools.pipelines.executor import (
     make_executor,
     run_one,
 )
-from typer.testing import CliRunner
-
-from sgmos_tools.errors import ConfigError, InputError
 
 
 def _flaky(marker: str, value: int, progress=None) -> int:

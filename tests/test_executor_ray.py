@@ -16,6 +16,7 @@ import shutil
 from pathlib import Path
 
 import pytest
+
 from sgmos_tools.pipelines.executor import FAULT_ENV, ProcessExecutor, RayExecutor
 from sgmos_tools.pipelines.run import run_all
 

@@ -9,8 +9,9 @@ import shutil
 from pathlib import Path
 
 import pytest
-from sgmos_tools.cli.main import app
 from typer.testing import CliRunner
+
+from sgmos_tools.cli.main import app
 
 ray = pytest.importorskip("ray", reason='Ray is an optional extra: pip install -e ".[test,ray]"')
 
@@ -32,7 +33,6 @@ def _files(root: Path) -> dict[str, bytes]:
 
 def test_cli_local_ray_start_has_fixed_agent_ports_and_matches_serial(tmp_path: Path, monkeypatch) -> None:
     from sgmos_tools.pipelines import ray_local
-
     from sgmos_tools.sim.writer import make_sequence
 
     root = tmp_path / "data"

@@ -10,13 +10,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 from map_fixtures import make_store
-from sgmos_tools.cli.main import app
-from sgmos_tools.pipelines.build_map import build_map
-from sgmos_tools.pipelines.export import export_store
 from typer.testing import CliRunner
 
+from sgmos_tools.cli.main import app
 from sgmos_tools.labels import MOS_MOVING, PRED_MOVING, to_mos
 from sgmos_tools.mapping.cloud_io import read_cloud
+from sgmos_tools.pipelines.build_map import build_map
+from sgmos_tools.pipelines.export import export_store
 from sgmos_tools.store.predictions import prepare_predictions_dir, write_prediction
 
 NP_TYPES = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}  # sensor_msgs/PointField

@@ -26,7 +26,6 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from logs_fixtures import T0
 from robust_fixtures import SENSOR, cli, is_one_line_error, kitti_folder
-from sgmos_tools.pipelines.preprocess import _checked
 
 from sgmos_tools.errors import InputError
 from sgmos_tools.ingest.odometry import KissOdometry
@@ -34,6 +33,7 @@ from sgmos_tools.ingest.scan_checks import RANGE_MARGIN
 from sgmos_tools.io.logs.mcap import McapScanWriter
 from sgmos_tools.io.ros.pointcloud2 import decode_cloud
 from sgmos_tools.io.source import Scan
+from sgmos_tools.pipelines.preprocess import _checked
 from sgmos_tools.projection import project
 from sgmos_tools.sensors import get_sensor
 

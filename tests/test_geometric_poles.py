@@ -11,11 +11,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from sgmos_tools.pipelines.preprocess import preprocess_input
 
 from sgmos_tools.detect import GeometricDetector, GeometricParams
 from sgmos_tools.io.kitti import read_label
 from sgmos_tools.labels import MOS_MOVING, to_mos
+from sgmos_tools.pipelines.preprocess import preprocess_input
 
 
 @pytest.fixture(scope="module")

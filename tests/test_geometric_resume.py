@@ -6,10 +6,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from sgmos_tools.pipelines.preprocess import preprocess_input
-from sgmos_tools.pipelines.segment_geometric import segment_geometric
 
 from sgmos_tools.errors import ConfigError, StoreError
+from sgmos_tools.pipelines.preprocess import preprocess_input
+from sgmos_tools.pipelines.segment_geometric import segment_geometric
 from sgmos_tools.store.predictions import read_meta, read_prediction
 
 

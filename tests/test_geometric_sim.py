@@ -14,12 +14,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 from geometric_fixtures import sim_sequence
-from sgmos_tools.pipelines.preprocess import preprocess_source
-from sgmos_tools.pipelines.segment_geometric import segment_geometric
 
 from sgmos_tools.evaluation.mos import ConfusionMOS
 from sgmos_tools.io.kitti_source import KittiSequence
 from sgmos_tools.labels import MOS_MOVING, MOS_STATIC, MOVABLE_RAW, semantic_of, to_mos
+from sgmos_tools.pipelines.preprocess import preprocess_source
+from sgmos_tools.pipelines.segment_geometric import segment_geometric
 from sgmos_tools.sensors import get_sensor
 from sgmos_tools.store.predictions import read_prediction
 
@@ -145,9 +145,9 @@ def test_lane_labels_equal_serial_ones_and_leave_numba_threads(sim_store, tmp_pa
     import threading
 
     import numba
+
     import sgmos_tools.pipelines.segment_geometric as sg
     from sgmos_tools.pipelines.segment_geometric import geometric_meta, label_scans
-
     from sgmos_tools.store.predictions import prepare_predictions_dir, write_prediction
 
     writers: set[str] = set()
@@ -181,9 +181,9 @@ def test_corrupt_pixels_file_is_refused_in_one_line(sim_store, tmp_path):
     # line without writing the bad scan's labels
     import shutil
 
-    from sgmos_tools.cli.main import app
     from typer.testing import CliRunner
 
+    from sgmos_tools.cli.main import app
     from sgmos_tools.errors import StoreError
     from sgmos_tools.store import open_store
 

@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from sgmos_tools.cli.main import app
 from training_fixtures import TINY, make_store, torch_one_thread  # noqa: F401 (autouse fixture)
 from typer.testing import CliRunner
 
+from sgmos_tools.cli.main import app
 from sgmos_tools.models.checkpoint import load_checkpoint
 from sgmos_tools.models.salsanext import SalsaNext
 from sgmos_tools.models.variants import VARIANTS

@@ -8,15 +8,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 from logs_fixtures import T0, moving_poses, spinning_cloud, synthetic_scans
-from sgmos_tools.cli.main import app
-from sgmos_tools.pipelines.preprocess import preprocess_input
 from typer.testing import CliRunner
 
+from sgmos_tools.cli.main import app
 from sgmos_tools.geometry import invert
 from sgmos_tools.io.kitti import read_bin
 from sgmos_tools.io.logs.mcap import McapScanWriter
 from sgmos_tools.io.logs.rosbag import BagScanWriter
 from sgmos_tools.io.source import Scan
+from sgmos_tools.pipelines.preprocess import preprocess_input
 from sgmos_tools.sensors.guess import guess_sensor, sensor_evidence
 
 runner = CliRunner()

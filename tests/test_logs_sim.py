@@ -5,10 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from sgmos_tools.pipelines.simulate import simulate
 
 from sgmos_tools.io.kitti_source import KittiSequence
 from sgmos_tools.io.logs.source import open_log
+from sgmos_tools.pipelines.simulate import simulate
 from sgmos_tools.sensors import get_sensor
 
 

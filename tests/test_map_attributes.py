@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from map_fixtures import MOVING_CAR, make_store
-from sgmos_tools.pipelines.build_map import build_map
 
 from sgmos_tools.mapping.cloud_io import read_fields
+from sgmos_tools.pipelines.build_map import build_map
 
 
 def brute_votes(store, v: float) -> dict[tuple[int, int, int], list[float]]:

@@ -11,12 +11,12 @@ import numpy as np
 import open3d as o3d
 import pytest
 from map_fixtures import BUILDING, make_store, write_noisy_predictions
-from sgmos_tools.pipelines.build_map import build_map, meta_path
-from sgmos_tools.pipelines.evaluate_map import evaluate_map
 
 from sgmos_tools.geometry import transform_points
 from sgmos_tools.labels import MOS_MOVING, is_moving_raw, to_mos
 from sgmos_tools.mapping.cloud_io import read_cloud
+from sgmos_tools.pipelines.build_map import build_map, meta_path
+from sgmos_tools.pipelines.evaluate_map import evaluate_map
 from sgmos_tools.store.predictions import prepare_predictions_dir, write_prediction
 
 

@@ -7,8 +7,9 @@ from pathlib import Path
 
 import pytest
 from map_fixtures import make_store, write_noisy_predictions
-from sgmos_tools.cli.main import app
 from typer.testing import CliRunner
+
+from sgmos_tools.cli.main import app
 
 runner = CliRunner()
 

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 from map_fixtures import make_sim_store
+
 from sgmos_tools.pipelines.build_map import build_map
 from sgmos_tools.pipelines.evaluate_map import evaluate_map
 

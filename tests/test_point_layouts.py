@@ -6,12 +6,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from sgmos_tools.pipelines.preprocess import preprocess_input
 
 from sgmos_tools import get_sensor
 from sgmos_tools.io.logs.mcap import McapBackend, McapScanWriter
 from sgmos_tools.io.ros.point_layouts import LOG_EPOCH_S, driver_ring, layout_of, ring_order, ring_to_laser
 from sgmos_tools.io.source import Scan
+from sgmos_tools.pipelines.preprocess import preprocess_input
 from sgmos_tools.projection import project
 from sgmos_tools.sensors import sensor_vendor
 from sgmos_tools.sim import Simulator, build_scene

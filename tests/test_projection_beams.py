@@ -85,7 +85,6 @@ def test_numba_numpy_torch_agree(name, kitti_seq):
 def test_real_ouster_preprocess_destaggered_every_return_keeps_its_pixel(ouster_root, tmp_path):
     """Reference: the SDK's staggered pixel of each point (pixels/*.npy) shifted by pixel_shift_by_row."""
     from sgmos_tools.pipelines.preprocess import preprocess_input
-
     from sgmos_tools.store import SequenceStore
 
     meta = json.loads((ouster_root / OUSTER_JSON).read_text())

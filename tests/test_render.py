@@ -7,12 +7,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 from PIL import Image
-from sgmos_tools.cli.main import app
-from sgmos_tools.pipelines.preprocess import preprocess_input
-from sgmos_tools.pipelines.render import render
 from typer.testing import CliRunner
 
+from sgmos_tools.cli.main import app
 from sgmos_tools.errors import ConfigError, StoreError
+from sgmos_tools.pipelines.preprocess import preprocess_input
+from sgmos_tools.pipelines.render import render
 from sgmos_tools.sim import make_sequence
 from sgmos_tools.store import open_store
 from sgmos_tools.store.predictions import prepare_predictions_dir, write_prediction

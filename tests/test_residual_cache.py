@@ -10,14 +10,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from sgmos_tools.cli.main import app
-from sgmos_tools.pipelines.preprocess import preprocess_input
 from training_fixtures import make_store, torch_one_thread  # noqa: F401 (autouse fixture)
 from typer.testing import CliRunner
 
 import sgmos_tools.projection.residual as numba_residual
+from sgmos_tools.cli.main import app
 from sgmos_tools.models.checkpoint import load_checkpoint
 from sgmos_tools.models.residual import residual_images
+from sgmos_tools.pipelines.preprocess import preprocess_input
 from sgmos_tools.store import open_store
 from sgmos_tools.store.residuals import RESIDUALS_DIR, cached_residuals, read_residuals, write_residuals
 from sgmos_tools.store.windows import previous_index, scan_inputs

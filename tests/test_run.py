@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 from geometric_fixtures import sim_sequence
-from sgmos_tools.cli.main import app
 from typer.testing import CliRunner
 
+from sgmos_tools.cli.main import app
 from sgmos_tools.mapping.cloud_io import read_cloud
 from sgmos_tools.store import open_store
 from sgmos_tools.store.predictions import read_prediction

@@ -7,14 +7,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from sgmos_tools.cli.main import app
-from sgmos_tools.pipelines.segment import segment, segment_store
-from sgmos_tools.pipelines.train import train
 from training_fixtures import TINY, make_store, scan_permutation, torch_one_thread  # noqa: F401 (autouse fixture)
 from typer.testing import CliRunner
 
+from sgmos_tools.cli.main import app
 from sgmos_tools.errors import CheckpointError, ConfigError, StoreError
 from sgmos_tools.io.kitti import read_label
+from sgmos_tools.pipelines.segment import segment, segment_store
+from sgmos_tools.pipelines.train import train
 
 
 @pytest.fixture(scope="module")

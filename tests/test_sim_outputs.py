@@ -107,7 +107,6 @@ def test_mcap_log_round_trips_through_the_mcap_library(both, sim):
 
 def test_preprocess_of_a_simulated_sequence_gives_dense_range_images(both, tmp_path, sim):
     from sgmos_tools.pipelines.preprocess import preprocess_input
-
     from sgmos_tools.store import SequenceStore
 
     (result,) = preprocess_input(both / "sequences" / "00", tmp_path / "store", sensor=SENSOR, poses="dataset")

@@ -8,11 +8,11 @@ import shutil
 import numpy as np
 import pytest
 from projection_reference import reference_project
-from sgmos_tools.pipelines.preprocess import preprocess_input, preprocess_source
 
 from sgmos_tools import get_sensor, open_store
 from sgmos_tools.errors import InputError, StoreError
 from sgmos_tools.io.kitti_source import KittiSequence
+from sgmos_tools.pipelines.preprocess import preprocess_input, preprocess_source
 
 SENSOR = get_sensor("hdl64-512")
 

@@ -11,13 +11,13 @@ from pathlib import Path
 
 import pytest
 import torch
-from sgmos_tools.cli.main import app
-from sgmos_tools.pipelines.train import state_path_for, train
 from training_fixtures import make_store, torch_one_thread  # noqa: F401 (autouse fixture)
 from typer.testing import CliRunner
 
+from sgmos_tools.cli.main import app
 from sgmos_tools.errors import CheckpointError, ConfigError, InputError
 from sgmos_tools.models.checkpoint import load_checkpoint
+from sgmos_tools.pipelines.train import state_path_for, train
 from sgmos_tools.training.loop import TrainConfig, load_state, lr_for
 
 FAST = {"width": 4, "batch": 2, "workers": 0, "device": "cpu"}
@@ -187,9 +187,8 @@ def test_cli_train_one_epoch(stores, tmp_path: Path) -> None:
 def test_validation_names_its_metric_and_shows_progress(stores) -> None:
     import contextlib
 
-    from sgmos_tools.pipelines.train import VAL_METRIC, make_validator
-
     from sgmos_tools.models.sgmos import SGMOS
+    from sgmos_tools.pipelines.train import VAL_METRIC, make_validator
     from sgmos_tools.store import open_store
 
     class Recorder:

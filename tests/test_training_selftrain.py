@@ -6,13 +6,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from sgmos_tools.cli.main import app
-from sgmos_tools.pipelines.train import GEOMETRIC_DIR, train
 from training_fixtures import make_store, torch_one_thread  # noqa: F401 (autouse fixture)
 from typer.testing import CliRunner
 
+from sgmos_tools.cli.main import app
 from sgmos_tools.io.kitti import read_label
 from sgmos_tools.models.checkpoint import load_checkpoint
+from sgmos_tools.pipelines.train import GEOMETRIC_DIR, train
 
 ARGS = ["--width", "4", "--batch", "4", "--workers", "0", "--device", "cpu", "--no-augment", "--quiet"]
 

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from sgmos_tools.pipelines.preprocess import preprocess_input
 
 from sgmos_tools.io.tum import format_tum, write_tum
+from sgmos_tools.pipelines.preprocess import preprocess_input
 from sgmos_tools.store import open_store
 
 

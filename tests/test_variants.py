@@ -8,9 +8,9 @@ import json
 import pytest
 import torch
 from network_fixtures import one_torch_thread  # noqa: F401 (autouse)
-from sgmos_tools.cli.main import app
 from typer.testing import CliRunner
 
+from sgmos_tools.cli.main import app
 from sgmos_tools.errors import ConfigError
 from sgmos_tools.models.asa import asa
 from sgmos_tools.models.checkpoint import checkpoint_dict, load_checkpoint, save_checkpoint
