@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from sgmos_tools.errors import ConfigError, InputError
+from sgmos_tools.errors import ConfigError
 from sgmos_tools.export.foxglove_layout import export_layout, layout_path
 from sgmos_tools.export.labelled_cloud import labelled_columns, select_rows
 from sgmos_tools.frame_ranges import select_frames
@@ -31,7 +31,7 @@ from sgmos_tools.io.ros.messages import PATH, POINTCLOUD2, TF_MESSAGE, cloud_mes
 from sgmos_tools.io.ros.pointcloud2 import pack_cloud
 from sgmos_tools.mapping.cloud_io import read_cloud
 from sgmos_tools.store import SequenceStore, open_store
-from sgmos_tools.store.scan_labels import GROUND_TRUTH, PREDICTIONS, ScanLabels, has_semantics, moving_mask
+from sgmos_tools.store.scan_labels import AUTO, GROUND_TRUTH, has_semantics, moving_mask, resolve_labels
 
 from .progress import NullProgress, Progress
 
@@ -68,17 +68,6 @@ def check_out(out: Path, fmt: str) -> Path:
     if not want and out.suffix:
         raise ConfigError(f"{out}: --format ros2-bag writes a bag folder; give a name without an extension")
     return out
-
-
-def _label_source(store: SequenceStore, labels: str | Path) -> ScanLabels:
-    if str(labels) == "auto":
-        if store.predictions_dir.is_dir():
-            labels = PREDICTIONS
-        elif store.has_labels:
-            labels = GROUND_TRUTH
-        else:
-            raise InputError(store.root, "has neither predictions nor ground truth; run `sgmos-tools segment` first")
-    return ScanLabels(store, labels)
 
 
 def find_map(store: SequenceStore) -> Path | None:
@@ -125,7 +114,8 @@ def export_store(
     store = store if isinstance(store, SequenceStore) else open_store(store)
     out = check_out(Path(out), fmt)
     sel = select_frames(frames, len(store))
-    source = _label_source(store, labels)
+    source = resolve_labels(store, labels, keywords=(AUTO,))
+    assert source is not None  # None only when "none" is among the keywords
     source.check(sel)
     with_prob = source.kind != GROUND_TRUTH and all(
         source.path(i).with_name(f"{store.names[i]}.prob.npy").is_file() for i in sel

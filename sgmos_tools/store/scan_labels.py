@@ -13,7 +13,7 @@ from ..io.kitti import read_label
 from ..labels import MOVABLE_RAW, PRED_MOVING, PRED_STATIC, is_moving_raw, semantic_of
 from .reader import SequenceStore
 
-GROUND_TRUTH, PREDICTIONS = "ground-truth", "predictions"
+GROUND_TRUTH, PREDICTIONS, AUTO, NONE = "ground-truth", "predictions", "auto", "none"
 _MOVABLE_LUT = np.zeros(1 << 16, dtype=bool)
 _MOVABLE_LUT[list(MOVABLE_RAW)] = True
 _MOS_ONLY = np.zeros(1 << 16, dtype=bool)  # values that carry no semantics: unlabeled, 9 static, 251 moving
@@ -21,14 +21,20 @@ _MOS_ONLY[[0, PRED_STATIC, PRED_MOVING]] = True
 
 
 class ScanLabels:
-    """Raw labels of every scan of ``store`` from one source: 'ground-truth', 'predictions' or a folder."""
+    """Raw labels of every scan of ``store`` from one source: 'ground-truth', 'predictions' or a folder.
 
-    def __init__(self, store: SequenceStore, source: str | Path, *, what: str = "--labels") -> None:
+    ``keywords``: the other values the option naming it accepts ('auto', 'none'), listed in the error messages.
+    """
+
+    def __init__(
+        self, store: SequenceStore, source: str | Path, *, what: str = "--labels", keywords: Sequence[str] = ()
+    ) -> None:
         self.store = store
         text = str(source)
         if text == GROUND_TRUTH:
             if not store.has_labels:
-                raise StoreError(store.root, "has no ground-truth labels; use --labels predictions or a folder")
+                others = _choices([PREDICTIONS, "a folder of .label files", *(k for k in keywords if k == NONE)])
+                raise StoreError(store.root, f"has no ground-truth labels (its source had none); use {what} {others}")
             self.kind, self.folder = GROUND_TRUTH, store.root / "labels"
         elif text == PREDICTIONS:
             self.kind, self.folder = PREDICTIONS, store.predictions_dir
@@ -37,13 +43,14 @@ class ScanLabels:
         else:
             folder = Path(text)
             if not folder.is_dir():
-                raise ConfigError(
-                    f"{what} must be 'predictions', 'ground-truth' or a folder of .label files; "
-                    f"{text!r} is none of these"
+                named = _choices(
+                    [*(repr(k) for k in (PREDICTIONS, GROUND_TRUTH, *keywords)), "a folder of .label files"]
                 )
+                raise ConfigError(f"{what} must be {named}; {text!r} is none of these (no such folder)")
             self.kind, self.folder = "folder", folder
 
     def describe(self) -> str:
+        """'ground-truth', 'predictions' or the folder, as reports print the source."""
         return self.kind if self.kind != "folder" else str(self.folder)
 
     def path(self, i: int) -> Path:
@@ -58,7 +65,44 @@ class ScanLabels:
             raise InputError(self.path(missing[0]), f"label file not found{more}{hint}")
 
     def raw(self, i: int) -> np.ndarray:
+        """Raw uint32 labels of scan ``i``, one per point (a missing or short file raises InputError)."""
         return read_label(self.path(i), expected=self.store.num_points(i))
+
+
+def resolve_labels(
+    store: SequenceStore,
+    value: str | Path,
+    *,
+    what: str = "--labels",
+    keywords: Sequence[str] = (),
+    frame: int | None = None,
+) -> ScanLabels | None:
+    """The labels ``value`` names for ``store``: every command's --labels goes through here.
+
+    Always accepted: 'predictions' (the store's own), 'ground-truth', or a folder of .label files. ``keywords``
+    adds what a command also takes: 'none' (no labels: None) and 'auto', which picks the store's predictions when
+    their folder exists (with ``frame``: when it holds that scan's file), else the ground truth, else None with
+    'none' among the keywords and an error without. A keyword not given here is read as a folder name.
+    """
+    text = str(value)
+    if text == NONE and NONE in keywords:
+        return None
+    if text == AUTO and AUTO in keywords:
+        preds = store.predictions_dir
+        if preds.is_dir() if frame is None else (preds / f"{store.names[frame]}.label").is_file():
+            text = PREDICTIONS
+        elif store.has_labels:
+            text = GROUND_TRUTH
+        elif NONE in keywords:
+            return None
+        else:
+            raise InputError(store.root, "has neither predictions nor ground truth; run `sgmos-tools segment` first")
+    return ScanLabels(store, text, what=what, keywords=keywords)
+
+
+def _choices(items: Sequence[str]) -> str:
+    """'a, b or c'."""
+    return items[0] if len(items) == 1 else f"{', '.join(items[:-1])} or {items[-1]}"
 
 
 def moving_mask(raw: np.ndarray) -> np.ndarray:
