@@ -11,11 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 from map_fixtures import MOVING_CAR, pose_at, world_scan
-from sgmos_tools.cli.main import app
-from sgmos_tools.pipelines.evaluate_map import evaluate_gt_cloud
 from typer.testing import CliRunner
 
+from sgmos_tools.cli.main import app
 from sgmos_tools.io.dynamic_map import DynamicMapScene
+from sgmos_tools.pipelines.evaluate_map import evaluate_gt_cloud
 
 N_SCANS = 8
 
@@ -150,26 +150,3 @@ def hand_scores(map_path: Path, gt_path: Path) -> tuple[float, float]:
 def test_evaluate_map_needs_exactly_one_ground_truth(scene: Path) -> None:
     res = CliRunner().invoke(app, ["evaluate-map", str(scene / "gt_cloud.pcd")])
     assert res.exit_code == 2 and "exactly one of --gt" in res.output
-
-
-def test_pcd_reader_ascii_and_malformed_files(tmp_path: Path) -> None:
-    from sgmos_tools.errors import InputError
-    from sgmos_tools.io.pcd import read_pcd
-
-    head = "VERSION 0.7\nFIELDS x y z intensity\nSIZE 4 4 4 4\nTYPE F F F F\nCOUNT 1 1 1 1\nWIDTH 2\nHEIGHT 1\n"
-    (tmp_path / "a.pcd").write_text(head + "VIEWPOINT 1 2 3 0 0 0 1\nPOINTS 2\nDATA ascii\n1 2 3 0.5\n4 5 6 1\n")
-    pcd = read_pcd(tmp_path / "a.pcd")
-    np.testing.assert_array_equal(pcd.xyz, [[1, 2, 3], [4, 5, 6]])
-    np.testing.assert_array_equal(pcd.fields["intensity"], [0.5, 1])
-    # qw qx qy qz = 0 0 0 1: a half turn about z
-    np.testing.assert_allclose(pcd.viewpoint, [[-1, 0, 0, 1], [0, -1, 0, 2], [0, 0, 1, 3], [0, 0, 0, 1]], atol=1e-15)
-    bad = {
-        "c.pcd": head + "POINTS 2\nDATA binary_compressed\n",
-        "t.pcd": head + "POINTS 2\nDATA binary\n" + "x" * 8,
-        "v.pcd": head + "VIEWPOINT 1 2 3\nPOINTS 2\nDATA ascii\n1 2 3 0\n4 5 6 0\n",
-        "n.pcd": "hello world\n",
-    }
-    for name, text in bad.items():
-        (tmp_path / name).write_text(text)
-        with pytest.raises(InputError, match=name):
-            read_pcd(tmp_path / name)

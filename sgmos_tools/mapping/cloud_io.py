@@ -2,7 +2,8 @@
 
 Open3D picks the format from the file name, so the temporary file keeps the extension; it is renamed onto the
 target only once Open3D reports success, so an interrupted or failed write never leaves a map that looks complete.
-Both formats open in Open3D, CloudCompare and PCL.
+Both formats open in Open3D, CloudCompare and PCL. PCD maps are read by io/pcd.py (the package's one PCD reader,
+which gives the fields Open3D's would); PLY maps by Open3D, or directly when laid out as build-map writes them.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import numpy as np
 
 from ..errors import ConfigError, InputError
 from ..io.atomic import atomic_path
+from ..io.pcd import PcdCloud, read_pcd, write_pcd
 
 FORMATS = (".pcd", ".ply")
 
@@ -46,46 +48,46 @@ def write_cloud(
     if inten.shape[0] != xyz.shape[0]:
         raise ValueError(f"{xyz.shape[0]} positions but {inten.shape[0]} intensities")
     pc = o3d.t.geometry.PointCloud()
-    pc.point.positions = o3d.core.Tensor(xyz)
-    pc.point.intensity = o3d.core.Tensor(inten)
+    pc.point.positions = o3d.core.Tensor.from_numpy(xyz)  # the arrays outlive the write: no copy needed
+    pc.point.intensity = o3d.core.Tensor.from_numpy(inten)
     for name, values in (extra or {}).items():
         col = np.ascontiguousarray(values).reshape(-1, 1)
         if col.shape[0] != xyz.shape[0]:
             raise ValueError(f"{name}: {col.shape[0]} values for {xyz.shape[0]} points")
-        pc.point[name] = o3d.core.Tensor(col)
+        pc.point[name] = o3d.core.Tensor.from_numpy(col)
     if colors is not None:
-        pc.point.colors = o3d.core.Tensor(np.ascontiguousarray(colors, dtype=np.uint8).reshape(-1, 3))
+        pc.point.colors = o3d.core.Tensor.from_numpy(np.ascontiguousarray(colors, dtype=np.uint8).reshape(-1, 3))
     with atomic_path(path, suffix=path.suffix) as tmp:
         if xyz.shape[0] == 0:
             _write_empty(tmp)
-        elif not o3d.t.io.write_point_cloud(str(tmp), pc, write_ascii=False, compressed=False, print_progress=False):
+        elif not o3d.t.io.write_point_cloud(tmp, pc, write_ascii=False, compressed=False, print_progress=False):
             raise InputError(path, "Open3D could not write the map file")
 
 
 def _write_empty(path: Path) -> None:
     """Open3D refuses to write an empty cloud; a map with no points is still a valid (empty) file."""
     if path.suffix.lower() == ".pcd":
-        header = (
-            "# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\nFIELDS x y z intensity\nSIZE 4 4 4 4\n"
-            "TYPE F F F F\nCOUNT 1 1 1 1\nWIDTH 0\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 0\nDATA binary\n"
-        )
-    else:
-        header = (
-            "ply\nformat binary_little_endian 1.0\nelement vertex 0\nproperty float x\nproperty float y\n"
-            "property float z\nproperty float intensity\nend_header\n"
-        )
+        empty = np.zeros(0, dtype=np.float32)
+        write_pcd(path, {"x": empty, "y": empty, "z": empty, "intensity": empty})
+        return
+    header = (
+        "ply\nformat binary_little_endian 1.0\nelement vertex 0\nproperty float x\nproperty float y\n"
+        "property float z\nproperty float intensity\nend_header\n"
+    )
     path.write_text(header)
 
 
 def read_fields(path: str | Path) -> dict[str, np.ndarray]:
     """Every per-point field of a PCD/PLY map as (N,) or (N, 3) arrays ('positions', 'intensity', 'colors', ...)."""
-    import open3d as o3d
-
     path = Path(path)
     if not path.is_file():
         raise InputError(path, "map file not found")
+    if path.suffix.lower() == ".pcd":
+        return _pcd_fields(read_pcd(path))
+    import open3d as o3d
+
     with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
-        pc = o3d.t.io.read_point_cloud(str(path))
+        pc = o3d.t.io.read_point_cloud(path)
     out = {}
     for name in pc.point:
         a = pc.point[name].numpy()
@@ -93,10 +95,25 @@ def read_fields(path: str | Path) -> dict[str, np.ndarray]:
     return out
 
 
+_GROUPED = ("x", "y", "z", "normal_x", "normal_y", "normal_z", "rgb", "rgba")
+
+
+def _pcd_fields(pcd: PcdCloud) -> dict[str, np.ndarray]:
+    """A PCD's fields named as Open3D names a cloud's: x y z -> positions, normal_x.. -> normals, rgb -> colors
+    (uint8), every other field as it is."""
+    f = pcd.fields
+    out = {"positions": np.column_stack([f["x"], f["y"], f["z"]])}
+    if all(k in f for k in ("normal_x", "normal_y", "normal_z")):
+        out["normals"] = np.column_stack([f["normal_x"], f["normal_y"], f["normal_z"]])
+    colors = pcd.colors
+    if colors is not None:
+        out["colors"] = colors
+    out.update((name, col) for name, col in f.items() if name not in _GROUPED)
+    return out
+
+
 def read_cloud(path: str | Path) -> tuple[np.ndarray, np.ndarray | None]:
     """(N, 3) float64 positions and (N,) intensities (None when the file has none) of a PCD/PLY map."""
-    import open3d as o3d
-
     path = Path(path)
     if not path.is_file():
         raise InputError(path, "map file not found")
@@ -105,23 +122,30 @@ def read_cloud(path: str | Path) -> tuple[np.ndarray, np.ndarray | None]:
         head = f.read(400)
     if b"\nPOINTS 0\n" in head or b"\nelement vertex 0\n" in head:
         return np.zeros((0, 3)), np.zeros(0)
+    if path.suffix.lower() == ".pcd":
+        pcd = read_pcd(path)
+        return _finite(path, pcd.xyz), pcd.fields["intensity"].astype(np.float64) if "intensity" in pcd.fields else None
     plain = _plain_ply(path, head)
     if plain is not None:  # the float32 binary PLY that build-map writes: read straight, as Open3D would
         xyz = np.stack([plain["x"], plain["y"], plain["z"]], axis=1).astype(np.float64)
         inten = plain["intensity"].astype(np.float64) if "intensity" in (plain.dtype.names or ()) else None
-        if not np.isfinite(xyz).all():
-            raise InputError(path, f"map positions must be finite (N, 3); got {xyz.shape}, some not finite")
-        return xyz, inten
+        return _finite(path, xyz), inten
+    import open3d as o3d
+
     with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
-        pc = o3d.t.io.read_point_cloud(str(path))
+        pc = o3d.t.io.read_point_cloud(path)
     if "positions" not in pc.point:
         raise InputError(path, "not a readable point cloud (no positions)")
-    xyz = pc.point.positions.numpy().astype(np.float64)
-    if xyz.ndim != 2 or xyz.shape[1] != 3 or not np.isfinite(xyz).all():
-        # later searches (Open3D) are undefined on NaN positions: refuse the file here, by name
-        raise InputError(path, f"map positions must be finite (N, 3); got {xyz.shape}, some not finite")
     inten = pc.point.intensity.numpy().reshape(-1).astype(np.float64) if "intensity" in pc.point else None
-    return xyz, inten
+    return _finite(path, pc.point.positions.numpy().astype(np.float64)), inten
+
+
+def _finite(path: Path, xyz: np.ndarray) -> np.ndarray:
+    """``xyz`` when it is (N, 3) and finite: later searches (Open3D) are undefined on NaN positions, so the file is
+    refused here, by name."""
+    if xyz.ndim != 2 or xyz.shape[1] != 3 or not np.isfinite(xyz).all():
+        raise InputError(path, f"map positions must be finite (N, 3); got {xyz.shape}, some not finite")
+    return xyz
 
 
 def _plain_ply(path: Path, head: bytes) -> np.ndarray | None:
