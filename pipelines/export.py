@@ -85,14 +85,15 @@ def find_map(store: SequenceStore) -> Path | None:
 
 
 def _open_writer(out: Path, fmt: str, sensor_frame: str, world_frame: str) -> Any:
-    kw = {"topic": TOPICS["points"], "frame_id": sensor_frame, "world_frame": world_frame}
+    topic = TOPICS["points"]
     if fmt == "mcap":
         from sgmos_tools.io.logs.mcap import McapScanWriter
 
-        return McapScanWriter(out, profile="ros2", **kw)
+        return McapScanWriter(out, profile="ros2", topic=topic, frame_id=sensor_frame, world_frame=world_frame)
     from sgmos_tools.io.logs.rosbag import BagScanWriter
 
-    return BagScanWriter(out, profile="ros1" if fmt == "ros1-bag" else "ros2", **kw)
+    profile = "ros1" if fmt == "ros1-bag" else "ros2"
+    return BagScanWriter(out, profile=profile, topic=topic, frame_id=sensor_frame, world_frame=world_frame)
 
 
 def export_store(
