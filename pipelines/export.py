@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from sgmos_tools.errors import ConfigError, InputError
+from sgmos_tools.errors import ConfigError
 from sgmos_tools.export.foxglove_layout import export_layout, layout_path
 from sgmos_tools.export.labelled_cloud import labelled_columns, select_rows
 from sgmos_tools.frame_ranges import select_frames
@@ -31,7 +31,7 @@ from sgmos_tools.io.ros.messages import PATH, POINTCLOUD2, TF_MESSAGE, cloud_mes
 from sgmos_tools.io.ros.pointcloud2 import pack_cloud
 from sgmos_tools.mapping.cloud_io import read_cloud
 from sgmos_tools.store import SequenceStore, open_store
-from sgmos_tools.store.scan_labels import GROUND_TRUTH, PREDICTIONS, ScanLabels, has_semantics, moving_mask
+from sgmos_tools.store.scan_labels import AUTO, GROUND_TRUTH, has_semantics, moving_mask, resolve_labels
 
 from .progress import NullProgress, Progress
 
@@ -70,17 +70,6 @@ def check_out(out: Path, fmt: str) -> Path:
     return out
 
 
-def _label_source(store: SequenceStore, labels: str | Path) -> ScanLabels:
-    if str(labels) == "auto":
-        if store.predictions_dir.is_dir():
-            labels = PREDICTIONS
-        elif store.has_labels:
-            labels = GROUND_TRUTH
-        else:
-            raise InputError(store.root, "has neither predictions nor ground truth; run `sgmos-tools segment` first")
-    return ScanLabels(store, labels)
-
-
 def find_map(store: SequenceStore) -> Path | None:
     """The map `run` or `build-map` wrote beside the store for it (``DIR/map.ply`` for ``DIR/store``), if any."""
     for cand in (store.root.parent / "map.ply", store.root.parent / f"{store.root.name}-map.ply"):
@@ -96,14 +85,15 @@ def find_map(store: SequenceStore) -> Path | None:
 
 
 def _open_writer(out: Path, fmt: str, sensor_frame: str, world_frame: str) -> Any:
-    kw = {"topic": TOPICS["points"], "frame_id": sensor_frame, "world_frame": world_frame}
+    topic = TOPICS["points"]
     if fmt == "mcap":
         from sgmos_tools.io.logs.mcap import McapScanWriter
 
-        return McapScanWriter(out, profile="ros2", **kw)
+        return McapScanWriter(out, profile="ros2", topic=topic, frame_id=sensor_frame, world_frame=world_frame)
     from sgmos_tools.io.logs.rosbag import BagScanWriter
 
-    return BagScanWriter(out, profile="ros1" if fmt == "ros1-bag" else "ros2", **kw)
+    profile = "ros1" if fmt == "ros1-bag" else "ros2"
+    return BagScanWriter(out, profile=profile, topic=topic, frame_id=sensor_frame, world_frame=world_frame)
 
 
 def export_store(
@@ -125,7 +115,8 @@ def export_store(
     store = store if isinstance(store, SequenceStore) else open_store(store)
     out = check_out(Path(out), fmt)
     sel = select_frames(frames, len(store))
-    source = _label_source(store, labels)
+    source = resolve_labels(store, labels, keywords=(AUTO,))
+    assert source is not None  # None only when "none" is among the keywords
     source.check(sel)
     with_prob = source.kind != GROUND_TRUTH and all(
         source.path(i).with_name(f"{store.names[i]}.prob.npy").is_file() for i in sel
