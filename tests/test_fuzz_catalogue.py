@@ -26,10 +26,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from logs_fixtures import T0
 from robust_fixtures import SENSOR, cli, is_one_line_error, kitti_folder
-from sgmos_tools.pipelines.preprocess import _checked
 
 from sgmos_tools.errors import InputError
 from sgmos_tools.ingest.odometry import KissOdometry
+from sgmos_tools.ingest.scan import checked_scan
 from sgmos_tools.ingest.scan_checks import RANGE_MARGIN
 from sgmos_tools.io.logs.mcap import McapScanWriter
 from sgmos_tools.io.ros.pointcloud2 import decode_cloud
@@ -73,7 +73,7 @@ def test_any_pointcloud2_gives_a_clean_scan_or_a_one_line_error(layout, kind, tk
         assert "\n" not in str(e) and str(e)
         count_outcome("library: one-line error")
         return
-    scan, _check, _problem = _checked(Scan("000000", cloud.points, T0, cloud.labels, cloud.point_times), SENSOR_OBJ)
+    scan, _check, _problem = checked_scan(Scan("000000", cloud.points, T0, cloud.labels, cloud.point_times), SENSOR_OBJ)
     _assert_clean(scan)
     proj = project(scan.points, SENSOR_OBJ)
     valid = proj.row >= 0
@@ -91,7 +91,7 @@ def test_any_raw_scan_is_cleaned_before_projection_and_odometry(kind, tkind, see
     pts = scan_points(kind, seed)
     times = point_times(tkind, pts.shape[0], seed)
     labels = np.full(pts.shape[0], 40, np.uint32)
-    scan, _check, _problem = _checked(Scan("000000", pts, T0, labels, times), SENSOR_OBJ)
+    scan, _check, _problem = checked_scan(Scan("000000", pts, T0, labels, times), SENSOR_OBJ)
     _assert_clean(scan)
     project(scan.points, SENSOR_OBJ)
     assert np.isfinite(_odometry().register(scan.points, scan.point_times)).all()
