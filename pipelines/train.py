@@ -10,7 +10,7 @@ from __future__ import annotations
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -18,6 +18,14 @@ from sgmos_tools.errors import ConfigError, InputError
 from sgmos_tools.store import SequenceStore, open_store
 
 from .progress import NullProgress, Progress
+
+if TYPE_CHECKING:
+    import torch
+
+    from sgmos_tools.models.sgmos import SGMOS
+    from sgmos_tools.models.variants import Variant
+    from sgmos_tools.training.dataset import MOSDataset
+    from sgmos_tools.training.loop import TrainConfig
 
 GEOMETRIC_DIR = "predictions-geometric"
 
@@ -79,35 +87,6 @@ def resolve_labels(
             raise InputError(sub, f"no labels folder for store {s.root.name} (expected {folder}/<store name>/)")
         out.append(PointLabels(s, sub, confidence=confidence))
     return out
-
-
-def _sensor_for(stores: list[SequenceStore], sensor: str | None, data_stats: bool) -> Any:
-    from sgmos_tools.sensors import get_sensor
-
-    base = stores[0].sensor
-    for s in stores[1:]:
-        if (s.sensor.H, s.sensor.W, s.sensor.fov_up, s.sensor.fov_down, s.sensor.projection) != (
-            base.H,
-            base.W,
-            base.fov_up,
-            base.fov_down,
-            base.projection,
-        ):
-            raise ConfigError(f"store {s.root} has sensor {s.sensor.name}, {stores[0].root} has {base.name}")
-    if sensor is not None:
-        chosen = get_sensor(sensor)
-        if (chosen.H, chosen.W) != (base.H, base.W):
-            raise ConfigError(f"--sensor {chosen.name} is {chosen.H}x{chosen.W}, the stores hold {base.H}x{base.W}")
-        base = chosen
-    if data_stats:
-        stats = [s.stats for s in stores if s.stats]
-        if not stats:
-            raise ConfigError("--data-stats: the stores carry no statistics")
-        w = np.array([st.get("pixels", 1) for st in stats], dtype=np.float64)
-        means = np.average([st["means"] for st in stats], axis=0, weights=w)
-        stds = np.average([st["stds"] for st in stats], axis=0, weights=w)
-        base = base.with_stats(tuple(means.tolist()), tuple(np.maximum(stds, 1e-3).tolist()))
-    return base
 
 
 VAL_METRIC = {"mos": "moving IoU (points, after kNN)", "semantic": "pixel mIoU"}
@@ -198,16 +177,85 @@ def residual_source(model: Any, stores: list[SequenceStore], stage: str, augment
     return f"computed on the fly ({n} per scan; no usable cache of {n}+ in {', '.join(missing)})"
 
 
-def _take_semantic(model: Any, donor: Any, init: Any) -> None:
-    """Copy the semantic module of the --init checkpoint into a new variant (same module type required)."""
-    if model.semantic is None:
-        return
-    if donor is None or type(donor) is not type(model.semantic):
-        have = "none" if donor is None else type(donor).__name__
-        raise ConfigError(
-            f"--init {init}: its semantic module ({have}) is not the variant's ({type(model.semantic).__name__})"
-        )
-    model.semantic.load_state_dict(donor.state_dict())
+def _check_arguments(
+    out: Path,
+    cfg: TrainConfig,
+    *,
+    labels: str,
+    resume: str | Path | None,
+    init: str | Path | None,
+    variant: str | None,
+    n_scans: int | None,
+    residuals: int | None,
+    semantic_net: str | None,
+    mos_net: str | None,
+) -> tuple[Variant, bool]:
+    """ConfigError for options that cannot run or go together, before anything is read; else the variant they name
+    and whether any variant option was given (a composed network rather than the checkpoint's own)."""
+    from sgmos_tools.models.variants import SGMOS_DEFAULT, get_variant
+
+    if out.suffix != ".pt":
+        raise ConfigError(f"--out must name a .pt file, got {out}")
+    cfg.check()
+    if cfg.stage == "semantic" and labels != "ground-truth":
+        raise ConfigError("--stage semantic trains on ground-truth semantic labels only")
+    if resume is not None and init is not None:
+        raise ConfigError("give --resume or --init, not both")
+    composed = any(x is not None for x in (variant, n_scans, residuals, semantic_net, mos_net))
+    chosen = get_variant(
+        variant or SGMOS_DEFAULT, scans=n_scans, residuals=residuals, semantic=semantic_net, mos=mos_net
+    )
+    if resume is not None and composed:
+        raise ConfigError("--resume continues the network of its state; drop --variant/--scans/--residuals")
+    return chosen, composed
+
+
+def _check_val_store(val_store: SequenceStore | None, model: SGMOS) -> None:
+    """ConfigError when the validation store's range images are not the network's size."""
+    if val_store is not None and (val_store.sensor.H, val_store.sensor.W) != (model.sensor.H, model.sensor.W):
+        raise ConfigError(f"validation store {val_store.root} holds {val_store.sensor.H}x{val_store.sensor.W}")
+
+
+def _dataset(
+    train_stores: list[SequenceStore],
+    point_labels: list[Any],
+    model: SGMOS,
+    stage: str,
+    *,
+    augment: bool,
+    seed: int,
+    every: int,
+    cached: str | None,
+) -> MOSDataset:
+    """The training samples: the network's window of scans (one for the semantic stage), augmented with ``augment``,
+    with the stores' cached residual images when :func:`residual_source` found them usable."""
+    from sgmos_tools.training.augment import Augmenter
+    from sgmos_tools.training.dataset import MOSDataset
+
+    return MOSDataset(
+        train_stores,
+        labels=point_labels,
+        n_scans=model.n_scans if stage == "mos" else 1,
+        stage=stage,
+        augment=Augmenter(seed=seed) if augment else None,
+        every=every,
+        residuals=model.variant.residuals if cached is not None and cached.startswith("cached") else 0,
+    )
+
+
+def _class_weights(ds: MOSDataset, stage: str, state: dict[str, Any] | None, progress: Progress) -> torch.Tensor:
+    """The loss's class weights: a resumed state's, else from the training labels' class counts (warning when no
+    point is labelled moving)."""
+    import torch
+
+    from sgmos_tools.training.loss import class_weights
+
+    if state is not None:
+        return torch.tensor(state["weights"], dtype=torch.float32)
+    counts = ds.class_counts()
+    if stage == "mos" and counts[2] == 0:
+        progress.log("warning: the training labels hold no moving points")
+    return class_weights(counts)
 
 
 def train(
@@ -251,87 +299,48 @@ def train(
     checkpoint's semantic module (a semantic module trained once serves every row)."""
     import torch
 
-    from sgmos_tools.models.checkpoint import load_checkpoint, save_checkpoint
-    from sgmos_tools.models.sgmos import SGMOS
-    from sgmos_tools.models.variants import SGMOS_DEFAULT, get_variant
-    from sgmos_tools.sensors import Sensor
-    from sgmos_tools.training.augment import Augmenter
-    from sgmos_tools.training.dataset import MOSDataset
-    from sgmos_tools.training.distributed import destroy, init_process_group, resolve_device, world_from_env
+    from sgmos_tools.models.checkpoint import save_checkpoint
+    from sgmos_tools.training.compose import compose_model, load_donor, training_sensor
+    from sgmos_tools.training.distributed import distributed_session
     from sgmos_tools.training.loop import TrainConfig, load_state, run_training
-    from sgmos_tools.training.loss import class_weights
 
     progress = progress or NullProgress()
     t0 = time.perf_counter()
     out = Path(out)
-    if out.suffix != ".pt":
-        raise ConfigError(f"--out must name a .pt file, got {out}")
     cfg = TrainConfig(epochs=epochs, batch=batch, workers=workers, lr=lr, lr_decay=lr_decay,
                       warmup_epochs=warmup_epochs, stage=stage, seed=seed, amp=amp)  # fmt: skip
-    cfg.check()
-    if stage == "semantic" and labels != "ground-truth":
-        raise ConfigError("--stage semantic trains on ground-truth semantic labels only")
-    if resume is not None and init is not None:
-        raise ConfigError("give --resume or --init, not both")
-    composed = any(x is not None for x in (variant, n_scans, residuals, semantic_net, mos_net))
-    chosen = get_variant(
-        variant or SGMOS_DEFAULT, scans=n_scans, residuals=residuals, semantic=semantic_net, mos=mos_net
+    chosen, composed = _check_arguments(
+        out,
+        cfg,
+        labels=labels,
+        resume=resume,
+        init=init,
+        variant=variant,
+        n_scans=n_scans,
+        residuals=residuals,
+        semantic_net=semantic_net,
+        mos_net=mos_net,
     )
-    if resume is not None and composed:
-        raise ConfigError("--resume continues the network of its state; drop --variant/--scans/--residuals")
-    donor = donor_sensor = None
-    if init is not None and composed:
-        from sgmos_tools.training.demo import resolve_model
-
-        donor_model = load_checkpoint(resolve_model(init))[0]
-        donor, donor_sensor = donor_model.semantic, donor_model.sensor
-    dist = world_from_env()
-    dev = resolve_device(device, dist)
-    init_process_group(dist, dev)
-    try:
+    donor = load_donor(init) if init is not None and composed else None
+    with distributed_session(device) as (dist, dev):
         train_stores = [open_store(s) for s in stores]
         val_store = open_store(val) if val is not None else None
-        sens = _sensor_for(train_stores, sensor, data_stats)
-        if donor_sensor is not None and not data_stats:  # the semantic module expects its own normalisation
-            sens = sens.with_stats(tuple(donor_sensor.means), tuple(donor_sensor.stds))
+        sens = training_sensor(train_stores, sensor, data_stats, donor)
         point_labels = resolve_labels(train_stores, labels, confidence=confidence, progress=progress, executor=executor)
         torch.manual_seed(seed)
-        state = None
-        if resume is not None:
-            state = load_state(resume)
-            model = SGMOS.from_config(Sensor.from_dict(dict(state["sensor"])), dict(state["model_config"]))
-            model.load_state_dict(state["model"])
+        state = load_state(resume) if resume is not None else None
+        model = compose_model(sens, chosen, width=width, state=state, init=init, donor=donor)
+        if state is not None:
             cfg = TrainConfig(**{**state["config"], "epochs": epochs, "workers": workers})
-        elif init is not None and not composed:
-            from sgmos_tools.training.demo import resolve_model
-
-            model, _ = load_checkpoint(resolve_model(init))
-        else:
-            model = SGMOS(sens, width=width, variant=chosen, semantic_width=None if donor is None else donor.width)
-            if donor is not None:
-                _take_semantic(model, donor, init)
-        if val_store is not None and (val_store.sensor.H, val_store.sensor.W) != (model.sensor.H, model.sensor.W):
-            raise ConfigError(f"validation store {val_store.root} holds {val_store.sensor.H}x{val_store.sensor.W}")
+        _check_val_store(val_store, model)
         model = model.to(dev)
         cached = residual_source(model, train_stores, cfg.stage, augment)
         if cached is not None:
             progress.log(f"residual images: {cached}")
-        ds = MOSDataset(
-            train_stores,
-            labels=point_labels,
-            n_scans=model.n_scans if cfg.stage == "mos" else 1,
-            stage=cfg.stage,
-            augment=Augmenter(seed=seed) if augment else None,
-            every=every,
-            residuals=model.variant.residuals if cached is not None and cached.startswith("cached") else 0,
+        ds = _dataset(
+            train_stores, point_labels, model, cfg.stage, augment=augment, seed=seed, every=every, cached=cached
         )
-        if state is not None:
-            weights = torch.tensor(state["weights"], dtype=torch.float32)
-        else:
-            counts = ds.class_counts()
-            if cfg.stage == "mos" and counts[2] == 0:
-                progress.log("warning: the training labels hold no moving points")
-            weights = class_weights(counts)
+        weights = _class_weights(ds, cfg.stage, state, progress)
         provenance: dict[str, Any] = {
             "stage": cfg.stage,
             "train": [str(s.root) for s in train_stores],
@@ -364,8 +373,6 @@ def train(
             dist=dist,
             progress=progress,
         )
-    finally:
-        destroy(dist)
     return TrainResult(
         out=out,
         state_path=state_path_for(out),

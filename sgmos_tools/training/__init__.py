@@ -1,2 +1,3 @@
 """Training SG-MOS from sequence stores: samples and targets (dataset), augmentations, loss, the loop, DDP helpers,
-and the batched inference shared with `segment`. Import the submodules directly; this package loads no torch."""
+the network a run starts from (compose), and the batched inference shared with `segment`. Import the submodules
+directly; this package loads no torch."""

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import torch
@@ -75,3 +77,16 @@ def all_reduce_sum(value: float, dist: DistInfo, device: torch.device) -> float:
 def destroy(dist: DistInfo) -> None:
     if dist.enabled and torch.distributed.is_initialized():
         torch.distributed.destroy_process_group()
+
+
+@contextmanager
+def distributed_session(device: str) -> Iterator[tuple[DistInfo, torch.device]]:
+    """This process's place in a torchrun launch (a single process outside one) and its device, with the process
+    group up for the block's duration and torn down however the block ends."""
+    dist = world_from_env()
+    dev = resolve_device(device, dist)
+    init_process_group(dist, dev)
+    try:
+        yield dist, dev
+    finally:
+        destroy(dist)
