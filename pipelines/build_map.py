@@ -3,7 +3,8 @@ accumulated into a fixed-origin voxel grid (or kept raw) and written as a PCD/PL
 
 Memory grows with the map (occupied voxels), not with the number of scans: scans are read and folded in one at a
 time. The output depends only on the input (voxels are written in key order), so the same store and options give
-the same bytes.
+the same bytes. Here: the options, the label sources and the loop over scans; which points are moving
+(sgmos_tools/mapping/moving.py), the grid and the files (sgmos_tools/mapping/accumulate.py) are the library's.
 """
 
 from __future__ import annotations
@@ -20,19 +21,20 @@ from sgmos_tools.errors import ConfigError
 from sgmos_tools.frame_ranges import select_frames
 from sgmos_tools.geometry import transform_points
 from sgmos_tools.io.atomic import atomic_write_text
-from sgmos_tools.mapping.cloud_io import check_cloud_path, write_cloud
-from sgmos_tools.mapping.neighbours import RadiusIndex
-from sgmos_tools.mapping.voxel_grid import VoxelGrid
+from sgmos_tools.mapping.accumulate import MapAccumulator, write_clouds
+from sgmos_tools.mapping.cloud_io import check_cloud_path
+from sgmos_tools.mapping.moving import select_moving
 from sgmos_tools.store import SequenceStore, open_store
-from sgmos_tools.store.scan_labels import ScanLabels, has_semantics, movable_mask, moving_mask
+from sgmos_tools.store.scan_labels import ScanLabels
 
 from .progress import NullProgress, Progress
-
-DEFAULT_VOTE_VOXEL = 0.1
 
 
 @dataclass
 class BuildMapResult:
+    """What build-map wrote (map, removed cloud, preview, the JSON beside the map) and its counts, for the summary
+    and the JSON."""
+
     out: Path
     dynamic_out: Path | None
     preview: Path | None
@@ -77,6 +79,7 @@ def _check_options(
     dynamic_out: Path | None,
     movable_only: bool,
 ) -> None:
+    """ConfigError for options build-map cannot run with, or that need --drop-moving without it."""
     if voxel < 0:
         raise ConfigError(f"--voxel must be 0 (raw points) or positive, got {voxel}")
     if min_range is not None and min_range < 0:
@@ -91,6 +94,84 @@ def _check_options(
         raise ConfigError(f"--vote-voxel must be positive, got {vote_voxel}")
     if not drop_moving and (dilate > 0 or vote is not None or dynamic_out is not None or movable_only):
         raise ConfigError("--dilate, --vote, --movable-only and --dynamic-out need --drop-moving")
+
+
+def _label_sources(
+    store: SequenceStore,
+    labels: str | Path,
+    semantics: str | Path | None,
+    *,
+    drop_moving: bool,
+    movable_only: bool,
+    sel: range,
+) -> tuple[ScanLabels | None, ScanLabels | None]:
+    """Label selection: the labels that say which points move (None without --drop-moving) and those that name
+    their classes for --movable-only (None: the labels' own), each checked over the frames ``sel`` up front."""
+    source = ScanLabels(store, labels) if drop_moving else None
+    sem_source = ScanLabels(store, semantics, what="--semantics") if movable_only and semantics else None
+    for s in (source, sem_source):
+        if s is not None:
+            s.check(sel)
+    return source, sem_source
+
+
+@dataclass
+class _Counts:
+    """Points read, used (finite, inside the range window), moving, dilated and spared; scans without semantics."""
+
+    read: int = 0
+    used: int = 0
+    moving: int = 0
+    dilated: int = 0
+    spared: int = 0
+    no_sem: int = 0
+
+
+def _accumulate(
+    store: SequenceStore,
+    sel: range,
+    acc: MapAccumulator,
+    source: ScanLabels | None,
+    sem_source: ScanLabels | None,
+    *,
+    lo: float,
+    hi: float,
+    dilate: float,
+    movable_only: bool,
+    classes: bool,
+    progress: Progress,
+) -> _Counts:
+    """Fold the scans ``sel`` of ``store`` into ``acc`` one at a time: the points inside the range window (lo, hi],
+    moved into the world frame, flagged moving by the labels (none without ``source``)."""
+    c = _Counts()
+    with progress.task("build-map", total=len(sel)) as bar:
+        for i in sel:
+            pts = store.points(i)
+            c.read += pts.shape[0]
+            xyz = pts[:, :3].astype(np.float64)
+            r = np.linalg.norm(xyz, axis=1)
+            valid = np.isfinite(pts).all(axis=1) & (r > lo) & (r <= hi) & (r > 0)
+            cls = None
+            if source is not None:
+                raw = source.raw(i)
+                sem = sem_source.raw(i) if sem_source is not None else None
+                picked = select_moving(
+                    raw, valid, xyz, semantics=sem, classes=classes, movable_only=movable_only, dilate=dilate
+                )
+                moving, cls = picked.moving, picked.classes
+                c.spared += picked.spared
+                c.dilated += picked.dilated
+                c.no_sem += picked.no_semantics
+            else:
+                moving = np.zeros(pts.shape[0], dtype=bool)
+            world = transform_points(store.pose(i), xyz[valid])
+            inten = pts[valid, 3].astype(np.float64)
+            mv = moving[valid]
+            c.used += int(valid.sum())
+            c.moving += int(mv.sum())
+            acc.add(world, inten, mv, cls[valid] if cls is not None else None)
+            bar.advance()
+    return c
 
 
 def build_map(
@@ -132,113 +213,31 @@ def build_map(
     dyn = None if dynamic_out is None else check_cloud_path(dynamic_out)
     _check_options(voxel, min_range, max_range, dilate, vote, vote_voxel, drop_moving, dyn, movable_only)
     sel = select_frames(frames, len(store))
-    source = ScanLabels(store, labels) if drop_moving else None
-    sem_source = ScanLabels(store, semantics, what="--semantics") if movable_only and semantics else None
-    for s in (source, sem_source):
-        if s is not None:
-            s.check(sel)
-
-    with_votes = vote is not None or attributes
-    grid_voxel = voxel if voxel > 0 else (vote_voxel or DEFAULT_VOTE_VOXEL) if with_votes else None
-    grid = VoxelGrid(grid_voxel, votes=with_votes) if grid_voxel else None
-    raw_parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]] = []
-    slot_class = np.zeros(0, dtype=np.uint16)  # per voxel (voxel > 0, --dynamic-out): class of its removed points
-    c = dict.fromkeys(("read", "used", "moving", "dilated", "spared", "no_sem"), 0)
-    lo = min_range or 0.0
-    hi = max_range if max_range is not None else np.inf
-
-    with progress.task("build-map", total=len(sel)) as bar:
-        for i in sel:
-            pts = store.points(i)
-            c["read"] += pts.shape[0]
-            xyz = pts[:, :3].astype(np.float64)
-            r = np.linalg.norm(xyz, axis=1)
-            valid = np.isfinite(pts).all(axis=1) & (r > lo) & (r <= hi) & (r > 0)
-            cls = None
-            if source is not None:
-                raw = source.raw(i)
-                moving = moving_mask(raw) & valid
-                if dyn is not None:
-                    sem = sem_source.raw(i) if sem_source is not None else raw
-                    cls = (sem & 0xFFFF).astype(np.uint16)
-                if movable_only:
-                    sem = sem_source.raw(i) if sem_source is not None else raw if has_semantics(raw) else None
-                    if sem is None:
-                        c["no_sem"] += 1
-                    else:
-                        spare = moving & ~movable_mask(sem)
-                        c["spared"] += int(spare.sum())
-                        moving &= ~spare
-                if dilate > 0 and moving.any():
-                    cand = valid & ~moving
-                    near = RadiusIndex(xyz[moving], dilate).within(xyz[cand])
-                    c["dilated"] += int(near.sum())
-                    moving[np.flatnonzero(cand)[near]] = True
-            else:
-                moving = np.zeros(pts.shape[0], dtype=bool)
-            world = transform_points(store.pose(i), xyz[valid])
-            inten = pts[valid, 3].astype(np.float64)
-            mv = moving[valid]
-            c["used"] += int(valid.sum())
-            c["moving"] += int(mv.sum())
-            slots = grid.add(world, inten, mv) if grid is not None else None
-            cv = cls[valid] if cls is not None else None
-            if cv is not None and voxel > 0 and slots is not None:
-                if slot_class.shape[0] < len(grid):
-                    slot_class = np.concatenate([slot_class, np.zeros(len(grid) - slot_class.shape[0], np.uint16)])
-                slot_class[slots] = cv  # every point, then the moving ones: a voxel shows what moved there
-                slot_class[slots[mv]] = cv[mv]
-            if voxel == 0:
-                raw_parts.append((world.astype(np.float32), inten.astype(np.float32), mv, slots, cv))
-            bar.advance()
-
-    keep_voxel = None
-    seen = share = None
-    if with_votes and grid is not None:
-        n_static, n_moving = grid.votes()
-        if vote is not None:
-            keep_voxel = n_static > vote * (n_static + n_moving)
-        if attributes:
-            seen = (n_static + n_moving).astype(np.int32)
-            share = (n_moving / np.maximum(seen, 1)).astype(np.float32)
-    map_slots = rem_class = None
-    if voxel > 0:
-        assert grid is not None
-        kept = grid.cloud("static") if keep_voxel is None else grid.cloud("all", keep_voxel)
-        map_xyz, map_i, map_slots = kept.xyz, kept.intensity, kept.slots
-        del kept
-        rem_xyz, rem_i = np.zeros((0, 3)), np.zeros(0)
-        n_removed = grid.occupied("moving") if keep_voxel is None else grid.occupied("all", ~keep_voxel)
-        if dyn is not None or preview is not None:  # the removed cloud only when someone looks at it
-            gone = grid.cloud("moving") if keep_voxel is None else grid.cloud("all", ~keep_voxel)
-            rem_xyz, rem_i = gone.xyz, gone.intensity
-            if dyn is not None and gone.slots is not None:
-                rem_class = slot_class[gone.slots] if slot_class.shape[0] else np.full(len(gone.slots), 251)
-    else:
-        map_xyz, map_i, rem_xyz, rem_i, map_slots, rem_class = _split_raw(raw_parts, keep_voxel)
-        raw_parts.clear()
-        n_removed = rem_xyz.shape[0]
-
-    extra = None
-    if attributes and seen is not None and share is not None and map_slots is not None:
-        extra = {"scans_seen": seen[map_slots], "moving_share": share[map_slots]}
-    write_cloud(out, map_xyz, map_i, extra=extra)
-    if dyn is not None:
-        from sgmos_tools.viz.colors import class_rgb
-
-        rgb = class_rgb(rem_class if rem_class is not None else np.full(rem_xyz.shape[0], 251))
-        write_cloud(dyn, rem_xyz, rem_i, colors=rgb)
-    prev = None
-    if preview is not None:
-        from sgmos_tools.mapping.preview import render_birdseye, save_png
-
-        prev = Path(preview)
-        save_png(prev, render_birdseye(map_xyz, rem_xyz))
+    source, sem_source = _label_sources(
+        store, labels, semantics, drop_moving=drop_moving, movable_only=movable_only, sel=sel
+    )
+    acc = MapAccumulator(voxel, vote=vote, vote_voxel=vote_voxel, attributes=attributes)
+    c = _accumulate(
+        store,
+        sel,
+        acc,
+        source,
+        sem_source,
+        lo=min_range or 0.0,
+        hi=max_range if max_range is not None else np.inf,
+        dilate=dilate,
+        movable_only=movable_only,
+        classes=dyn is not None,
+        progress=progress,
+    )
+    clouds = acc.clouds(removed=dyn is not None or preview is not None, removed_classes=dyn is not None)
+    prev = None if preview is None else Path(preview)
+    write_clouds(clouds, out, dynamic_out=dyn, preview=prev)
 
     warnings = []
-    if c["no_sem"]:
+    if c.no_sem:
         warnings.append(
-            f"--movable-only: {c['no_sem']} scans have labels without semantic classes (only static/moving); "
+            f"--movable-only: {c.no_sem} scans have labels without semantic classes (only static/moving); "
             "every moving point of those scans was dropped (give --semantics ground-truth or a folder)"
         )
     result = BuildMapResult(
@@ -247,13 +246,13 @@ def build_map(
         preview=prev,
         meta=meta_path(out),
         scans=len(sel),
-        points_read=c["read"],
-        points_used=c["used"],
-        points_moving=c["moving"],
-        points_dilated=c["dilated"],
-        points_spared=c["spared"],
-        map_points=int(map_xyz.shape[0]),
-        removed_points=n_removed,
+        points_read=c.read,
+        points_used=c.used,
+        points_moving=c.moving,
+        points_dilated=c.dilated,
+        points_spared=c.spared,
+        map_points=int(clouds.map_xyz.shape[0]),
+        removed_points=clouds.n_removed,
         voxel=float(voxel),
         labels=source.describe() if source is not None else "none (moving points kept)",
         seconds=time.perf_counter() - t0,
@@ -272,31 +271,11 @@ def build_map(
         "movable_only": movable_only,
         "semantics": None if semantics is None else str(semantics),
         "vote": vote,
-        "vote_voxel": grid_voxel if vote is not None else None,
+        "vote_voxel": acc.grid_voxel if vote is not None else None,
         "map_points": result.map_points,
         "removed_points": result.removed_points,
         "dynamic_out": None if dyn is None else str(dyn),
-        "attributes": ["scans_seen", "moving_share"] if extra is not None else [],
+        "attributes": ["scans_seen", "moving_share"] if clouds.attributes is not None else [],
     }
     atomic_write_text(result.meta, json.dumps(meta, indent=1) + "\n")
     return result
-
-
-def _split_raw(
-    parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]],
-    keep_voxel: np.ndarray | None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
-    """Raw mode: kept and removed points, by their own labels or by their voxel's vote; also the kept points'
-    voxel slots (when a grid ran) and the removed points' classes (when kept for --dynamic-out)."""
-    if not parts:
-        z = np.zeros((0, 3), dtype=np.float32)
-        return z, np.zeros(0, np.float32), z, np.zeros(0, np.float32), None, None
-    xyz = np.concatenate([p[0] for p in parts])
-    inten = np.concatenate([p[1] for p in parts])
-    slots = np.concatenate([p[3] for p in parts]) if parts[0][3] is not None else None  # type: ignore[misc]
-    if keep_voxel is None:
-        gone = np.concatenate([p[2] for p in parts])
-    else:
-        gone = ~keep_voxel[slots]  # type: ignore[index]
-    cls = np.concatenate([p[4] for p in parts])[gone] if parts[0][4] is not None else None  # type: ignore[misc]
-    return xyz[~gone], inten[~gone], xyz[gone], inten[gone], None if slots is None else slots[~gone], cls
