@@ -115,6 +115,29 @@ def test_resume_after_interruption(kitti_seq, tmp_path):
     np.testing.assert_array_equal(store.range_image(5), image)
 
 
+def test_resume_skips_exactly_what_resume_skip_says(kitti_seq, tmp_path, monkeypatch):
+    """A resumed run asks resume_skip about every scan and redoes the ones it refuses (the hook for re-checking
+    damaged files on resume): a refused scan's damaged range image is written again, the others are read back."""
+    import sgmos_tools.pipelines.preprocess as pre
+
+    out = tmp_path / "s"
+    preprocess_source(KittiSequence(kitti_seq), out, SENSOR, poses="dataset")
+    names = open_store(out).names
+    damaged = out / "range" / f"{names[2]}.npy"
+    intact = damaged.read_bytes()
+    damaged.write_bytes(b"damaged")
+    asked: list[str] = []
+
+    def all_but_the_damaged(writer, name):
+        asked.append(name)
+        return name != names[2]
+
+    monkeypatch.setattr(pre, "resume_skip", all_but_the_damaged)
+    result = preprocess_source(KittiSequence(kitti_seq), out, SENSOR, poses="dataset")
+    assert sorted(asked) == names and result.skipped == 5 and result.scans == 6
+    assert damaged.read_bytes() == intact
+
+
 def test_other_parameters_refused_unless_force(kitti_seq, tmp_path):
     out = tmp_path / "s"
     preprocess_input(kitti_seq, out, sensor=SENSOR, poses="dataset", frames="0:2")
