@@ -174,6 +174,44 @@ def _accumulate(
     return c
 
 
+def _write_meta(
+    result: BuildMapResult,
+    store: SequenceStore,
+    sel: range,
+    *,
+    drop_moving: bool,
+    min_range: float | None,
+    max_range: float | None,
+    dilate: float,
+    movable_only: bool,
+    semantics: str | Path | None,
+    vote: float | None,
+    grid_voxel: float | None,
+    attributes: bool,
+) -> None:
+    """Write the JSON beside the map (:func:`meta_path`): how it was built, read back by evaluate-map."""
+    meta = {
+        "format": "sgmos-map",
+        "store": str(store.root),
+        "frames": [sel.start, sel.stop],
+        "labels": result.labels,
+        "drop_moving": drop_moving,
+        "voxel": result.voxel,
+        "min_range": min_range,
+        "max_range": max_range,
+        "dilate": dilate,
+        "movable_only": movable_only,
+        "semantics": None if semantics is None else str(semantics),
+        "vote": vote,
+        "vote_voxel": grid_voxel if vote is not None else None,
+        "map_points": result.map_points,
+        "removed_points": result.removed_points,
+        "dynamic_out": None if result.dynamic_out is None else str(result.dynamic_out),
+        "attributes": ["scans_seen", "moving_share"] if attributes else [],
+    }
+    atomic_write_text(result.meta, json.dumps(meta, indent=1) + "\n")
+
+
 def build_map(
     store: SequenceStore | str | Path,
     out: str | Path,
@@ -258,24 +296,18 @@ def build_map(
         seconds=time.perf_counter() - t0,
         warnings=warnings,
     )
-    meta = {
-        "format": "sgmos-map",
-        "store": str(store.root),
-        "frames": [sel.start, sel.stop],
-        "labels": result.labels,
-        "drop_moving": drop_moving,
-        "voxel": float(voxel),
-        "min_range": min_range,
-        "max_range": max_range,
-        "dilate": dilate,
-        "movable_only": movable_only,
-        "semantics": None if semantics is None else str(semantics),
-        "vote": vote,
-        "vote_voxel": acc.grid_voxel if vote is not None else None,
-        "map_points": result.map_points,
-        "removed_points": result.removed_points,
-        "dynamic_out": None if dyn is None else str(dyn),
-        "attributes": ["scans_seen", "moving_share"] if clouds.attributes is not None else [],
-    }
-    atomic_write_text(result.meta, json.dumps(meta, indent=1) + "\n")
+    _write_meta(
+        result,
+        store,
+        sel,
+        drop_moving=drop_moving,
+        min_range=min_range,
+        max_range=max_range,
+        dilate=dilate,
+        movable_only=movable_only,
+        semantics=semantics,
+        vote=vote,
+        grid_voxel=acc.grid_voxel,
+        attributes=clouds.attributes is not None,
+    )
     return result
