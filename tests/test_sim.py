@@ -10,7 +10,7 @@ from sgmos_tools.projection import project
 from sgmos_tools.sim import Noise, Simulator, build_scene
 from sgmos_tools.sim.materials import CAR, MOVING_TWIN
 from sgmos_tools.sim.meshes import Mesh
-from sgmos_tools.sim.trajectories import Path, keyframe_profile, lane
+from sgmos_tools.sim.trajectories import Path, keyframe_profile, lane, offset_polyline
 
 SENSOR = "hdl64-512"
 
@@ -164,6 +164,13 @@ def test_path_arc_length_position_and_heading_agree():
     assert prof.at(0.0) == pytest.approx(5.0)
     assert prof.at(10.0) == pytest.approx(5.0 + 2.0 + 0.5, abs=1e-6)
     assert prof.at(20.0) == pytest.approx(prof.at(10.0))  # halted: stays
+
+
+def test_offset_polyline_shifts_right_and_refuses_a_single_open_point():
+    # heading +x, so "right" is -y; the ends of an open polyline shift along their one segment's normal
+    np.testing.assert_allclose(offset_polyline(np.array([[0.0, 0.0], [10.0, 0.0]]), 2.0, False), [[0, -2], [10, -2]])
+    with pytest.raises(ValueError, match="at least two points"):
+        offset_polyline(np.array([[3.0, 4.0]]), 1.0, False)
 
 
 def test_sweep_motion_gives_point_times_and_exact_static_hits(scene):

@@ -110,7 +110,8 @@ def _raycasting_scene(mesh: Mesh):  # -> o3d.t.geometry.RaycastingScene
         tris = native_array(mesh.triangles, "mesh triangles", dtype=np.uint32, shape=(None, 3))
         if tris.size and int(tris.max()) >= verts.shape[0]:
             raise InputError(None, f"mesh triangles index vertex {int(tris.max())} of {verts.shape[0]}")
-        scene.add_triangles(o3d.core.Tensor(verts), o3d.core.Tensor(tris))
+        # open3d 0.20's stubs make Tensor's dtype and device required; at run time both default (from the array, CPU)
+        scene.add_triangles(o3d.core.Tensor(verts), o3d.core.Tensor(tris))  # type: ignore[call-overload]
     return scene
 
 
@@ -145,18 +146,22 @@ class Simulator:
         self.sweep_motion = (firing == "sensor") if sweep_motion is None else bool(sweep_motion)
         self.slices = slices if sensor_columns_divisible(self.sensor.W, slices) else 1
         self._origins: np.ndarray | None = None
+        self._fire_frac: np.ndarray | None
+        self._fire_offset: np.ndarray | None
+        beams = self.sensor.beams
         if firing == "sensor":
             self.directions, origins, self._fire_frac, self._fire_offset = fired_rays(self.sensor)
+            assert beams is not None  # fired_rays raised otherwise
             self._origins = np.ascontiguousarray(origins) if np.any(origins) else None
-            self._pitch = np.radians(np.asarray(self.sensor.beams.elevation))  # type: ignore[union-attr]
+            self._pitch = np.radians(np.asarray(beams.elevation))
             self._col_offset = 0.0  # column m fires at m / W of the sweep
         else:
             self.directions = beam_directions(self.sensor)
             self._fire_frac = self._fire_offset = None
             self._pitch = np.arcsin(self.directions[: self.sensor.H, 2])  # beam elevations, top beam first
             self._col_offset = 0.5  # pixel centres
-        self._yaw_margin = float(np.radians(np.abs(self.sensor.beams.azimuth).max())) if (
-            firing == "sensor" and self.sensor.beams.azimuth) else 0.0  # type: ignore[union-attr]  # fmt: skip
+        azimuth = beams.azimuth if firing == "sensor" and beams is not None else ()
+        self._yaw_margin = float(np.radians(np.abs(azimuth).max())) if azimuth else 0.0
         self._static = _raycasting_scene(scene.static)
         self._static_labels = (scene.static.instance.astype(np.uint32) << 16) | scene.static.semantic
         self._origin_inv = invert(scene.ego_pose(0.0))
@@ -182,7 +187,7 @@ class Simulator:
         f = self.render_frame(i)
         return f.points, f.labels, f.pose
 
-    def _cast_static(self, rays: np.ndarray):
+    def _cast_static(self, rays: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """First hits of float32 rays (n, 6) in the static world: (t_hit, labels, albedo, normals)."""
         import open3d as o3d
 
@@ -191,7 +196,7 @@ class Simulator:
         prim = np.empty(n, dtype=np.uint32)
         normal = np.empty((n, 3), dtype=np.float32)
         for a in range(0, n, CAST_CHUNK):  # Open3D is faster per ray on moderate batches than on one huge one
-            hit = self._static.cast_rays(o3d.core.Tensor(rays[a : a + CAST_CHUNK]))
+            hit = self._static.cast_rays(o3d.core.Tensor(rays[a : a + CAST_CHUNK]))  # type: ignore[call-overload]
             t_hit[a : a + CAST_CHUNK] = hit["t_hit"].numpy()
             prim[a : a + CAST_CHUNK] = hit["primitive_ids"].numpy()
             normal[a : a + CAST_CHUNK] = hit["primitive_normals"].numpy()
@@ -212,8 +217,12 @@ class Simulator:
         if not sel.size:
             return
         dyn = o3d.t.geometry.RaycastingScene()
-        dyn.add_triangles(o3d.core.Tensor(verts.astype(np.float32)), o3d.core.Tensor(self._actor_triangles))
-        dhit = dyn.cast_rays(o3d.core.Tensor(rays[sel]))
+        # open3d's stubs: Tensor(array) without dtype and device (see _raycasting_scene)
+        dyn.add_triangles(
+            o3d.core.Tensor(verts.astype(np.float32)),  # type: ignore[call-overload]
+            o3d.core.Tensor(self._actor_triangles),  # type: ignore[call-overload]
+        )
+        dhit = dyn.cast_rays(o3d.core.Tensor(rays[sel]))  # type: ignore[call-overload]
         dt_hit = dhit["t_hit"].numpy()
         closer = dt_hit < t_hit[sel]
         idx = sel[closer]

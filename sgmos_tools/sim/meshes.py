@@ -101,7 +101,9 @@ _BOX_QUADS = ((0, 2, 3, 1), (4, 5, 7, 6), (0, 1, 5, 4), (2, 6, 7, 3), (0, 4, 6, 
 _BOX_TRIS = np.array([t for a, b, c, d in _BOX_QUADS for t in ((a, b, c), (a, c, d))], dtype=np.int64)
 
 
-def box(center: tuple[float, float, float], size: tuple[float, float, float], yaw: float = 0.0):
+def box(
+    center: tuple[float, float, float], size: tuple[float, float, float], yaw: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
     """An oriented box: (vertices (8, 3), triangles (12, 3)); ``center`` is the box centre."""
     corners = _BOX_CORNERS * (np.asarray(size, dtype=np.float64) / 2.0)
     c, s = math.cos(yaw), math.sin(yaw)
@@ -109,7 +111,9 @@ def box(center: tuple[float, float, float], size: tuple[float, float, float], ya
     return corners @ rot.T + np.asarray(center, dtype=np.float64), _BOX_TRIS.copy()
 
 
-def cylinder(x: float, y: float, z0: float, z1: float, radius: float, segments: int = 8):
+def cylinder(
+    x: float, y: float, z0: float, z1: float, radius: float, segments: int = 8
+) -> tuple[np.ndarray, np.ndarray]:
     """A vertical closed cylinder (prism with ``segments`` sides)."""
     ang = np.linspace(0.0, 2 * math.pi, segments, endpoint=False)
     ring = np.stack([x + radius * np.cos(ang), y + radius * np.sin(ang)], axis=1)
@@ -159,12 +163,12 @@ def _icosphere() -> tuple[np.ndarray, np.ndarray]:
 _SPHERE_V, _SPHERE_F = _icosphere()
 
 
-def ellipsoid(center: tuple[float, float, float], radii: tuple[float, float, float]):
+def ellipsoid(center: tuple[float, float, float], radii: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
     """An ellipsoid (subdivided icosahedron, 80 faces)."""
     return _SPHERE_V * np.asarray(radii) + np.asarray(center), _SPHERE_F.copy()
 
 
-def quad(x0: float, y0: float, x1: float, y1: float, z: float):
+def quad(x0: float, y0: float, x1: float, y1: float, z: float) -> tuple[np.ndarray, np.ndarray]:
     """A horizontal rectangle facing up."""
     v = np.array([[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]], dtype=np.float64)
     return v, np.array([(0, 1, 2), (0, 2, 3)], dtype=np.int64)

@@ -72,8 +72,8 @@ def _block(
         ((tx1, ty1), (-1.0, 0.0), (0.0, -1.0), tx1 - tx0),
         ((tx0, ty1), (0.0, -1.0), (1.0, 0.0), ty1 - ty0),
     )
-    for k, (p0, u, n, length) in enumerate(edges):
-        p0, u, n = np.asarray(p0), np.asarray(u), np.asarray(n)
+    for k, (p0_xy, u_xy, n_xy, length) in enumerate(edges):
+        p0, u, n = np.asarray(p0_xy), np.asarray(u_xy), np.asarray(n_xy)
         margin = 2.0 if k % 2 == 0 else 18.0  # side edges leave the corners to the front and back rows
         _frontage(b, rng, p0, u, n, length, margin)
         _trees(b, rng, p0, u, n, length)

@@ -39,6 +39,8 @@ def offset_polyline(points: np.ndarray, d: float, closed: bool) -> np.ndarray:
         n_in = _right_normal(_unit(p[i] - p[i - 1])) if has_in else None
         n_out = _right_normal(_unit(p[(i + 1) % n] - p[i])) if has_out else None
         if n_in is None:
+            if n_out is None:  # an open polyline of one point has no direction to offset along
+                raise ValueError("an open polyline needs at least two points to be offset")
             out[i] = p[i] + d * n_out
         elif n_out is None:
             out[i] = p[i] + d * n_in
@@ -59,7 +61,9 @@ class Path:
         radii = np.broadcast_to(np.asarray(radius, dtype=np.float64), (n,))
         self.closed = closed
         # per vertex: tangent-in point a, tangent-out point b, arc (centre, radius, start angle, sign, angle)
-        a_pts, b_pts, arcs = [], [], []
+        a_pts: list[np.ndarray] = []
+        b_pts: list[np.ndarray] = []
+        arcs: list[tuple[np.ndarray, float, float, float, float] | None] = []
         for i in range(n):
             if not closed and (i == 0 or i == n - 1):
                 a_pts.append(p[i])
@@ -94,8 +98,9 @@ class Path:
             if length > 1e-12:
                 u = (end - start) / length
                 segs.append((0, length, start[0], start[1], u[0], u[1], 0.0, 0.0, 0.0))
-            if arcs[j] is not None and (closed or j < n - 1):
-                c, r, phi0, sign, ang = arcs[j]
+            arc = arcs[j]
+            if arc is not None and (closed or j < n - 1):
+                c, r, phi0, sign, ang = arc
                 segs.append((1, r * ang, 0.0, 0.0, c[0], c[1], r, phi0, sign))
         seg = np.asarray(segs, dtype=np.float64)
         self._kind = seg[:, 0]

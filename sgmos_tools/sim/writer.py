@@ -208,7 +208,9 @@ def _write_mcap_frame(mcap: Any, layout: str, sim: Simulator, i: int, f: Any) ->
     if layout == "generic":
         scan = Scan(f"{i:06d}", f.points, f.stamp, labels=f.labels, point_times=f.point_times)
     else:
-        ring = driver_ring(layout, f.ray % sim.sensor.H, sim.sensor.beams)
+        beams = sim.sensor.beams
+        assert beams is not None  # mcap_layout gives a driver layout only to a sensor with a beam table
+        ring = driver_ring(layout, f.ray % sim.sensor.H, beams)
         stamp = LOG_EPOCH_S + f.stamp
         scan = Scan(f"{i:06d}", f.points, stamp, labels=f.labels, point_times=f.point_times, ring=ring)
     mcap.write(scan, pose=f.pose)
