@@ -263,6 +263,7 @@ class McapBackend:
         from mcap.stream_reader import breakup_chunk
 
         s = self.summary
+        assert s is not None  # messages() reads chunk by chunk only with a summary
         wanted = {cid for cid, ch in s.channels.items() if topics is None or ch.topic in topics}
         for ci in sorted(s.chunk_indexes, key=lambda c: c.chunk_start_offset):
             if ci.message_index_offsets and not wanted & set(ci.message_index_offsets):

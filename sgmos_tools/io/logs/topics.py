@@ -74,13 +74,14 @@ def topic_table(backend: Any) -> tuple[dict[str, tuple[str, int]], tuple[int, in
     if counts is not None and all(n is not None for _, n in counts.values()):
         return counts, backend.time_range_ns()
     table: dict[str, list[Any]] = {}
-    t0, t1 = None, None
+    t0: int | None = None
+    t1: int | None = None
     for topic, typ, log_ns, _data, _h in backend.messages(None):
         entry = table.setdefault(topic, [typ, 0])
         entry[1] += 1
         t0 = log_ns if t0 is None else min(t0, log_ns)
         t1 = log_ns if t1 is None else max(t1, log_ns)
-    return {k: (v[0], v[1]) for k, v in table.items()}, (None if t0 is None else (t0, t1))
+    return {k: (v[0], v[1]) for k, v in table.items()}, (None if t0 is None or t1 is None else (t0, t1))
 
 
 def choose_cloud_topic(path: Path, table: dict[str, tuple[str, int]], topic: str | None) -> str:

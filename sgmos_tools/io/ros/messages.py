@@ -100,8 +100,8 @@ def matrix_to_quaternion(R: np.ndarray) -> np.ndarray:
         q[i] = 0.25 * s
         q[j] = (R[j, i] + R[i, j]) / s
         q[k] = (R[k, i] + R[i, k]) / s
-    q = np.asarray(q)
-    return q / np.linalg.norm(q)
+    qa = np.asarray(q)
+    return qa / np.linalg.norm(qa)
 
 
 def quaternion_to_matrix(q: np.ndarray) -> np.ndarray:

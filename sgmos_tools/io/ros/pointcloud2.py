@@ -221,7 +221,9 @@ def decode_cloud(msg: Any, *, scan_stamp_ns: int | None = None) -> DecodedCloud:
     if "ring" in names:
         r = _column(arr, "ring")
         ring = (r if all_kept else r[keep]).astype(np.int32)
-    kinds = {k: arr.dtype.fields[k][0].base.str[1:] for k in names}
+    arr_fields = arr.dtype.fields
+    assert arr_fields is not None  # cloud_array's dtype is structured (cloud_dtype)
+    kinds = {k: arr_fields[k][0].base.str[1:] for k in names}
     return DecodedCloud(points, times, labels, ring, dropped, warnings, ring_order(kinds))
 
 
@@ -261,8 +263,10 @@ def pack_cloud(
     step = point_step if point_step is not None else pos
     dtype = cloud_dtype(fields, step, big_endian)
     arr = np.zeros(n, dtype=dtype)
+    dtype_fields = dtype.fields
+    assert dtype_fields is not None  # cloud_dtype is structured
     for name, col in cols.items():
-        arr[name] = col.astype(dtype.fields[name][0].base, copy=False).reshape(arr[name].shape)
+        arr[name] = col.astype(dtype_fields[name][0].base, copy=False).reshape(arr[name].shape)
     width = n // height
     rows = arr.view(np.uint8).reshape(height, width * step)
     if row_padding:
