@@ -48,7 +48,7 @@ def _probe(key: np.int64, s: np.int64, table: np.ndarray, keys: np.ndarray) -> n
     while True:
         c = table[s]
         if c == 0:
-            return -1
+            return -1  # type: ignore[return-value]  # numba kernel: the literal compiles to the declared int64
         if keys[c - 1] == key:
             return c - 1
         s = (s + 1) & mask
@@ -111,7 +111,7 @@ def _around(
     holds no point or lies off the grid. The one neighbourhood walk of the search kernels below."""
     ix, iy, iz = cx + j // 9 - 1, cy + (j // 3) % 3 - 1, cz + j % 3 - 1
     if ix < 0 or iy < 0 or iz < 0 or ix >= _LIMIT or iy >= _LIMIT or iz >= _LIMIT:
-        return -1
+        return -1  # type: ignore[return-value]  # numba kernel: the literal compiles to the declared int64
     return _find(_key(ix, iy, iz), table, cell_keys, shift)
 
 

@@ -188,7 +188,7 @@ def knn_vote_compiled(
     return out
 
 
-def _padded(a: np.ndarray, h: int, fill: float | int) -> np.ndarray:
+def _padded(a: np.ndarray, h: int, fill: float | np.floating) -> np.ndarray:
     """(H + 2h, W + 2h) copy of an (H, W) image: ``fill`` in the h rows above and below (off the sensor's
     field), the columns wrapped h each side (360 degrees), as the window reads them."""
     H, W = a.shape

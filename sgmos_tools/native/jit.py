@@ -30,7 +30,8 @@ def wide_vector_features(host_features: str) -> str | None:
     Returns None without AVX-512, with a user's CPU override, or with ``SGMOS_VECTOR_BITS=256``.
     ``host_features``: numba's comma-separated ``+name`` / ``-name`` list for this CPU.
     """
-    if config.CPU_NAME is not None or config.CPU_FEATURES is not None:
+    # numba.core.config sets its options through globals() at import, so its stubs do not know them
+    if config.CPU_NAME is not None or config.CPU_FEATURES is not None:  # type: ignore[attr-defined]
         return None
     bits = os.environ.get("SGMOS_VECTOR_BITS", "").strip()
     if bits == "256":
@@ -47,7 +48,7 @@ def _configure() -> None:
 
     features = wide_vector_features(get_host_cpu_features())
     if features is not None:
-        config.CPU_FEATURES = features
+        config.CPU_FEATURES = features  # type: ignore[attr-defined]  # set through globals() (see above)
 
 
 _configure()

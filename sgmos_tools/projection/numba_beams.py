@@ -86,7 +86,7 @@ def _pixels(
 def project_beams_kernel(
     points: np.ndarray,
     ring: np.ndarray,
-    tables: tuple,
+    tables: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, float],
     H: int,
     W: int,
     min_range: float,

@@ -127,7 +127,7 @@ fast_uv = _jit(make_spherical_pixel(atan2_fast, asin_fast, math.sqrt, _identity,
 
 
 @_jit
-def floor_uv(v: float, u: float, H: int, W: int) -> tuple[int, int, bool]:  # pragma: no cover - compiled
+def floor_uv(v: float, u: float, H: int, W: int) -> tuple[np.int32, np.int32, bool]:  # pragma: no cover - compiled
     """(row, col, near) of `fast_uv`'s continuous (v, u): floored and clamped to an (H, W) image as the formula's
     clip(floor(.)), and whether either lies within GUARD pixels of a pixel edge (then recompute it with libm)."""
     fv = math.floor(v)

@@ -15,8 +15,9 @@ from .numba_fast import fast_uv, floor_uv
 from .numba_fast import pixel_libm as _pixel
 
 # OpenMP first: an old TBB found beside numba is otherwise tried first, and warns, on every process start.
-if numba.config.THREADING_LAYER == "default":
-    numba.config.THREADING_LAYER_PRIORITY = ["omp", "tbb", "workqueue"]
+# (numba.core.config sets its options through globals() at import, so its stubs do not know them)
+if numba.config.THREADING_LAYER == "default":  # type: ignore[attr-defined]
+    numba.config.THREADING_LAYER_PRIORITY = ["omp", "tbb", "workqueue"]  # type: ignore[attr-defined]
 
 
 _NEAR_EDGE = -2  # row marker of a point the fast pass leaves to libm
@@ -54,7 +55,7 @@ def _pixels_fast(
         rng[i] = r
         row[i] = (np.int32(_NEAR_EDGE) if near else rr) if valid else np.int32(-1)
         col[i] = cc if valid else np.int32(-1)
-        near_edges += np.int32(valid & near)
+        near_edges += np.int32(valid & near)  # type: ignore[assignment]  # numba: an int64 sum of int32 steps
     return near_edges
 
 
