@@ -36,7 +36,7 @@ def labelled_columns(
     for name, (values, dtype) in parts.items():
         if values is None:
             continue
-        arr = np.asarray(values).astype(dtype)
+        arr: np.ndarray = np.asarray(values).astype(dtype)
         if arr.shape != (n,):
             raise ValueError(f"{name}: {arr.shape[0] if arr.ndim else 0} values for {n} points")
         cols[name] = arr

@@ -54,7 +54,7 @@ def bev_picture(
         st = inside & ~mov
         np.add.at(count, (row[st], col[st]), 1.0)
         m = inside & mov
-        if m.any():
+        if raw is not None and m.any():  # (without labels nothing is moving)
             n_moving += int(m.sum())
             sem = raw[m] & 0xFFFF
             rgb = np.array([MOVING_CLASS_RGB.get(int(s), tuple(MOVING_RGB)) for s in sem], dtype=np.uint8)
@@ -76,8 +76,8 @@ def bev_picture(
     draw.text((4, 2), title, fill=(235, 235, 235))
     if labels is not None:
         y = size - 16
-        for name, rgb in (("moving car", 252), ("moving cyclist", 253), ("moving person", 254)):
-            draw.rectangle((6, y + 3, 16, y + 13), fill=MOVING_CLASS_RGB[rgb])
+        for name, raw_class in (("moving car", 252), ("moving cyclist", 253), ("moving person", 254)):
+            draw.rectangle((6, y + 3, 16, y + 13), fill=MOVING_CLASS_RGB[raw_class])
             draw.text((20, y + 2), name, fill=(235, 235, 235))
             y -= 16
         draw.text((6, y + 2), "yellow: ego path, grey: static points", fill=(235, 235, 235))
