@@ -26,10 +26,10 @@ N_MOS_CLASSES = 3
 MOVABLE_SEMANTIC = tuple(range(1, 9))  # car, bicycle, motorcycle, truck, other-vehicle, person, bicyclist, motorcyclist
 
 
-def make_module(arch: str, in_channels: int, n_classes: int, width: int) -> nn.Module:
+def make_module(arch: str, in_channels: int, n_classes: int, width: int) -> SalsaNext | RangeNet:
     """SalsaNext or RangeNet++ with the given inputs, classes and width."""
-    net = {"salsanext": SalsaNext, "rangenet": RangeNet}[arch]
-    return net(in_channels, n_classes, width=width)
+    nets: dict[str, type[SalsaNext] | type[RangeNet]] = {"salsanext": SalsaNext, "rangenet": RangeNet}
+    return nets[arch](in_channels, n_classes, width=width)
 
 
 class SGMOS(nn.Module):
@@ -42,6 +42,9 @@ class SGMOS(nn.Module):
     The semantic module is frozen by default (no gradients, kept in eval mode); ``semantic`` / ``mos`` are None in
     variants without that module.
     """
+
+    means: torch.Tensor  # buffers (they move with the module): the sensor's input normalisation
+    stds: torch.Tensor
 
     def __init__(
         self,
@@ -69,8 +72,8 @@ class SGMOS(nn.Module):
         self.n_classes = n_classes
         self.width = width
         self.semantic_width = width if semantic_width is None else semantic_width
-        self.semantic: nn.Module | None = None
-        self.mos: nn.Module | None = None
+        self.semantic: SalsaNext | RangeNet | None = None
+        self.mos: SalsaNext | RangeNet | None = None
         if variant.needs_semantic:
             assert variant.semantic is not None
             self.semantic = make_module(variant.semantic, 5, n_semantic, self.semantic_width)

@@ -48,7 +48,10 @@ def residuals_to_read(model: torch.nn.Module, store: SequenceStore) -> int:
     variant = getattr(model, "variant", None)
     if variant is None or getattr(model, "mos", None) is None or "residual" not in variant.inputs:
         return 0
-    return variant.residuals if cached_residuals(store, variant.residuals, model.sensor) else 0
+    # torch's stubs read any attribute of a Module as Tensor | Module; a model with a variant and a MOS module is
+    # an SGMOS, whose sensor this is
+    sensor = model.sensor
+    return variant.residuals if cached_residuals(store, variant.residuals, sensor) else 0  # type: ignore[arg-type]
 
 
 class FeatureCache:
@@ -70,7 +73,7 @@ class FeatureCache:
                     new[ids[b][k]] = (b, k)
         if new:
             images = torch.stack([ranges[b, k] for b, k in new.values()])[None]  # (1, n_new, 5, H, W)
-            feats = self.model.semantic_features(images)[0]
+            feats = self.model.semantic_features(images)[0]  # type: ignore[operator]  # an SGMOS (torch stubs)
             for j, i in enumerate(new):
                 self.features[i] = feats[j]
         out = torch.stack([torch.stack([self.features[i] for i in row]) for row in ids])
@@ -163,7 +166,8 @@ def predict_store(
     was_training, was_compiled = model.training, getattr(model, "compiled_asa", None)
     model.eval()
     if not compiled_asa and hasattr(model, "compiled_asa"):
-        model.compiled_asa = False  # for this call only; True leaves the model's own setting
+        # for this call only; True leaves the model's own setting (torch's stubs type Module attributes as tensors)
+        model.compiled_asa = False  # type: ignore[assignment]
     cache = FeatureCache(model, n_scans) if reuse_features and getattr(model, "uses_features", False) else None
     try:
         for ts, ranges, poses, scans, res in loader:
@@ -180,4 +184,4 @@ def predict_store(
     finally:
         model.train(was_training)
         if hasattr(model, "compiled_asa"):
-            model.compiled_asa = was_compiled
+            model.compiled_asa = was_compiled  # type: ignore[assignment]  # (see above)

@@ -11,7 +11,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from types import SimpleNamespace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
 from torch import nn
@@ -23,6 +23,9 @@ from .dataset import MOSDataset
 from .distributed import DistInfo, all_reduce_sum, barrier
 from .inference import autocast
 from .loss import MOSLoss
+
+if TYPE_CHECKING:
+    from ..models.sgmos import SGMOS
 
 STATE_FORMAT = "sgmos-train-state"
 STATE_VERSION = 1
@@ -95,7 +98,7 @@ class StageNet(nn.Module):
     """The part of SG-MOS a stage trains, returning scores before the softmax: all of it (mos) or the semantic
     module on the current scan (semantic). DDP wraps this, so only the trained parameters are synchronised."""
 
-    def __init__(self, model: nn.Module, stage: str) -> None:
+    def __init__(self, model: SGMOS, stage: str) -> None:
         super().__init__()
         self.model, self.stage = model, stage
 
@@ -104,10 +107,12 @@ class StageNet(nn.Module):
             if residuals is not None:  # cached in the store (store/residuals.py)
                 return self.model.forward_logits(ranges, poses, residuals=residuals)
             return self.model.forward_logits(ranges, poses)
-        return self.model.semantic.forward_logits(self.model.normalise(ranges[:, 0]))
+        semantic = self.model.semantic
+        assert semantic is not None  # prepare_stage refused the semantic stage without the module
+        return semantic.forward_logits(self.model.normalise(ranges[:, 0]))
 
 
-def prepare_stage(model: nn.Module, stage: str) -> None:
+def prepare_stage(model: SGMOS, stage: str) -> None:
     """mos: semantic module frozen, MOS trainable; semantic: the reverse. ConfigError when the variant has no
     module for the stage (a variant without MOS module trains its semantic module only, and the reverse)."""
     name = getattr(getattr(model, "variant", None), "name", "this network")
@@ -166,14 +171,14 @@ def epoch_sampler(ds: Any, cfg: TrainConfig, dist: DistInfo, epoch: int) -> Any:
     """This process's items of one epoch, shuffled from (seed, epoch): all of them, or under DDP this rank's share
     (the ranks' shares are disjoint but for the padding that evens out a length not divisible by the world)."""
     if dist.enabled:
-        sampler = DistributedSampler(ds, dist.world, dist.rank, shuffle=True, seed=cfg.seed)
+        sampler: DistributedSampler[Any] = DistributedSampler(ds, dist.world, dist.rank, shuffle=True, seed=cfg.seed)
         sampler.set_epoch(epoch)
         return sampler
     return RandomSampler(ds, generator=torch.Generator().manual_seed(cfg.seed * 1000 + epoch))
 
 
 def run_training(
-    model: nn.Module,
+    model: SGMOS,
     train_ds: MOSDataset,
     cfg: TrainConfig,
     *,

@@ -58,6 +58,8 @@ class MOSLoss(nn.Module):
     log_softmax(logits) is log(softmax(logits)) computed without the underflow of taking the log of a probability.
     """
 
+    weights: torch.Tensor  # a buffer (moves with the module)
+
     def __init__(self, weights: torch.Tensor, *, ignore: int = 0) -> None:
         super().__init__()
         self.register_buffer("weights", weights.float())
