@@ -116,9 +116,10 @@ def train(
 
     console = stderr_console()
     main_rank = world_from_env().main
+    train_stores: list[str | Path] = list(stores)  # the pipeline takes a list[str | Path] (lists are invariant)
     with open_executor(executor, ray_address, max_retries, 0.0) as ex:
         r = run_train(
-            stores,
+            train_stores,
             out,
             val=val,
             epochs=epochs,

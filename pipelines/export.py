@@ -96,7 +96,7 @@ def find_map(store: SequenceStore) -> Path | None:
 
 
 def _open_writer(out: Path, fmt: str, sensor_frame: str, world_frame: str) -> Any:
-    kw = {"topic": TOPICS["points"], "frame_id": sensor_frame, "world_frame": world_frame}
+    kw: dict[str, Any] = {"topic": TOPICS["points"], "frame_id": sensor_frame, "world_frame": world_frame}
     if fmt == "mcap":
         from sgmos_tools.io.logs.mcap import McapScanWriter
 

@@ -202,6 +202,7 @@ def import_weights(
     assert model.semantic is not None
     model.semantic.load_state_dict(semantic.state_dict())
     if mos_net is not None:
+        assert mos is not None  # a MOS module came from the --mos file
         if model.mos is None or type(model.mos) is not type(mos_net):
             raise CheckpointError(mos, f"variant {chosen.name} has no SalsaNext MOS module for these weights")
         load_module_state(model.mos, mos_net.state_dict(), mos, what=f"MOS module of {chosen.name}")

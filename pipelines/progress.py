@@ -4,7 +4,12 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Iterator
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
+
+if TYPE_CHECKING:  # rich loads only when a bar is shown
+    from rich.console import Console
+    from rich.progress import Progress as RichBar
+    from rich.progress import ProgressColumn, TaskID
 
 
 class Task(Protocol):
@@ -43,20 +48,20 @@ class NullProgress:
 
 
 class _RichTask:
-    def __init__(self, bar: object, task_id: int) -> None:
+    def __init__(self, bar: RichBar, task_id: TaskID) -> None:
         self._bar, self._id = bar, task_id
 
     def advance(self, n: int = 1) -> None:
-        self._bar.advance(self._id, n)  # type: ignore[attr-defined]
+        self._bar.advance(self._id, n)
 
     def set_total(self, total: int | None) -> None:
-        self._bar.update(self._id, total=total)  # type: ignore[attr-defined]
+        self._bar.update(self._id, total=total)
 
 
 class RichProgress:
     """A rich progress bar per stage with items/s and ETA, on stderr; logs go above the bars."""
 
-    def __init__(self, console: object | None = None, *, disable: bool = False) -> None:
+    def __init__(self, console: Console | None = None, *, disable: bool = False) -> None:
         from rich.console import Console
 
         self.console = console or Console(stderr=True)
@@ -83,13 +88,14 @@ class RichProgress:
         self.console.print(message)
 
 
-def _speed_column(unit: str) -> object:
+def _speed_column(unit: str) -> ProgressColumn:
     """A rich column showing items per second (scans/s, messages/s)."""
     from rich.progress import ProgressColumn
+    from rich.progress import Task as BarTask
     from rich.text import Text
 
     class SpeedColumn(ProgressColumn):
-        def render(self, task):  # type: ignore[no-untyped-def]
+        def render(self, task: BarTask) -> Text:
             speed = task.finished_speed or task.speed
             return Text(f"  - {unit}/s" if speed is None else f"{speed:6.1f} {unit}/s", style="cyan")
 

@@ -53,10 +53,12 @@ def start_local_ray(ray: Any, *, num_gpus: int = 0, init_kwargs: dict[str, Any] 
 
     cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     # newer Rays default a Cluster to token auth (writing ~/.ray/auth_token); a plain ray.init() uses none
-    opts = {"enable_token_auth": False} if "enable_token_auth" in inspect.signature(Cluster).parameters else {}
+    opts: dict[str, Any] = (
+        {"enable_token_auth": False} if "enable_token_auth" in inspect.signature(Cluster).parameters else {}
+    )
     for attempt in range(START_ATTEMPTS):
         cluster = Cluster(shutdown_at_exit=True, **opts)
-        ports = free_ports()
+        ports: dict[str, Any] = free_ports()  # add_node's keyword arguments (its stubs type each one)
         try:
             node = cluster.add_node(num_cpus=cpus, num_gpus=num_gpus, object_store_memory=OBJECT_STORE_BYTES,
                                     include_dashboard=False, **ports)  # fmt: skip

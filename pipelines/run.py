@@ -223,7 +223,7 @@ def run_all(
         sensor = _checkpoint_sensor(Path(model))  # preprocess at the network's size, not hdl64's
     if model is None and guess_kind(input) != "store":
         sensor = _uniform_for_geometric(input, sensor)
-    pre_kw = dict(sensor=sensor, poses=poses, sequences=sequences, topic=topic, poses_topic=poses_topic)
+    pre_kw: dict[str, Any] = dict(sensor=sensor, poses=poses, sequences=sequences, topic=topic, poses_topic=poses_topic)
     pre_kw |= dict(frames=frames, workers=workers, residuals=residuals)
     stores, pre_sec, warnings = _stores(input, out, pre_kw, force, progress, executor)
     method = "geometric" if model is None else "network"
