@@ -84,8 +84,11 @@ def stdout_console() -> Any:
 
 
 def fail(message: str, code: int = 2) -> typer.Exit:
-    """Print a one-line error to stderr and return the Exit to raise."""
-    stderr_console().print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
+    """Print a one-line error to stderr and return the Exit to raise (the message as it is: brackets in it, as in
+    ``sgmos-tools[peers]`` or a path, are not rich markup)."""
+    from rich.markup import escape
+
+    stderr_console().print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
     return typer.Exit(code)
 
 

@@ -43,6 +43,10 @@ def run(
     model: Annotated[
         Path | None, typer.Option("--model", help="SG-MOS checkpoint; without it the geometric method labels.")
     ] = None,
+    method: Annotated[
+        str | None,
+        typer.Option(help="network (needs --model), geometric or dufomap (the peer, needs the [peers] extra)."),
+    ] = None,
     sensor: DataSensorOpt = None,
     poses: PosesOpt = "auto",
     sequence: SequenceOpt = None,
@@ -80,6 +84,7 @@ def run(
 
       sgmos-tools run drive.mcap --sensor os1-64 --out runs/drive
       sgmos-tools run data/semantickitti --sequence 08 --model sgmos.pt --out runs/08
+      sgmos-tools run drive.mcap --sensor os1-64 --method dufomap --out runs/drive-dufomap
       sgmos-tools run data/semantickitti --sequence all --executor ray --out runs/kitti
     """
     from sgmos_tools.detect import parse_overrides
@@ -113,6 +118,7 @@ def run(
             geometric=geometric,
             executor=ex,
             chunk=chunk,
+            method=method,
         )
     if json_out:
         typer.echo(json.dumps(result.as_dict(), indent=1))

@@ -1,4 +1,4 @@
-"""`sgmos-tools segment`: moving / static labels for every point of a store (network or geometric method)."""
+"""`sgmos-tools segment`: moving / static labels for every point of a store (network, geometric or DUFOMap)."""
 
 from __future__ import annotations
 
@@ -35,7 +35,10 @@ def segment(
     ] = None,
     method: Annotated[
         str | None,
-        typer.Option(help="network (needs --model) or geometric (model-free); default: network when --model is given."),
+        typer.Option(
+            help="network (needs --model), geometric (model-free) or dufomap (the peer, needs the [peers] extra); "
+            "default: network when --model is given, else geometric."
+        ),
     ] = None,
     device: DeviceOpt = "auto",
     threads: ThreadsOpt = 1,
@@ -61,6 +64,7 @@ def segment(
 
       sgmos-tools segment stores/08 --model ckpt.pt --device cuda --batch 8
       sgmos-tools segment stores/drive                      # model-free geometric method
+      sgmos-tools segment stores/drive --method dufomap     # DUFOMap on the same points and poses
     """
     from sgmos_tools.pipelines.progress import RichProgress
     from sgmos_tools.pipelines.segment import segment as run_segment

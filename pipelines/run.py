@@ -2,7 +2,8 @@
 
 Layout under ``out``: ``store/`` (one sub-folder per sequence when the input holds several), predictions in each
 store's ``predictions/``, and ``map.ply`` (``<sequence>-map.ply`` when several). A rerun with the same arguments
-resumes every stage. The segmentation is the network when a checkpoint is given, else the geometric method.
+resumes every stage. The segmentation is the network when a checkpoint is given, else the geometric method (or
+the DUFOMap peer when asked for).
 """
 
 from __future__ import annotations
@@ -152,8 +153,14 @@ def _segment_tasks(
     force: bool,
     geometric: dict[str, Any],
     chunk: int | None,
+    method: str = "geometric",
 ) -> tuple[Path, int, list[Task]]:
     """(predictions folder, points of the scans an earlier run labelled, tasks) of one store."""
+    if method == "dufomap":
+        from .segment_dufomap import dufomap_tasks
+
+        out, tasks = dufomap_tasks(store, None, force=force)
+        return out, 0, tasks
     if model is None:
         from .segment_geometric import geometric_tasks
 
@@ -181,6 +188,22 @@ def _done_counts(store: SequenceStore, out: Path, tasks: list[Task]) -> tuple[in
     return moving, total
 
 
+def _method(method: str | None, model: str | Path | None, geometric: dict[str, Any] | None) -> str:
+    """The segmentation method asked for, checked against the options that only one method reads."""
+    method = method or ("network" if model is not None else "geometric")
+    if method not in ("network", "geometric", "dufomap"):
+        raise ConfigError(f"--method must be network, geometric or dufomap, got {method!r}")
+    if (method == "network") != (model is not None):
+        raise ConfigError("--method network needs --model, and --model is read by --method network only")
+    if geometric and method != "geometric":
+        raise ConfigError("--geo sets the geometric method's parameters; it is not read by --method " + method)
+    if method == "dufomap":
+        from sgmos_tools.peers.dufomap import load_dufomap
+
+        load_dufomap()  # a missing extra is told now, not after preprocessing
+    return method
+
+
 def run_all(
     input: str | Path,
     out: str | Path,
@@ -204,12 +227,14 @@ def run_all(
     geometric: dict[str, Any] | None = None,
     executor: Executor | None = None,
     chunk: int | None = None,
+    method: str | None = None,
 ) -> RunResult:
     """preprocess (projection + poses) -> segment -> build-map for every sequence of ``input`` into ``out``.
 
     Each stage is a list of tasks (preprocess and build-map one per sequence, segment one per ``chunk`` scans)
     that ``executor`` runs (default: here, in order); stages follow each other, so every task reads finished
-    stores from the filesystem.
+    stores from the filesystem. ``method``: network, geometric or dufomap (default: network with a checkpoint,
+    else geometric).
     """
     from .build_map import build_map
 
@@ -217,23 +242,23 @@ def run_all(
     executor = executor or SerialExecutor()
     if voxel < 0:
         raise ConfigError("--voxel must be >= 0")
+    method = _method(method, model, geometric)
     t0 = time.perf_counter()
     input, out = Path(input), Path(out)
     if sensor is None and model is not None:
         sensor = _checkpoint_sensor(Path(model))  # preprocess at the network's size, not hdl64's
     if model is None and guess_kind(input) != "store":
         sensor = _uniform_for_geometric(input, sensor)
-    pre_kw = dict(sensor=sensor, poses=poses, sequences=sequences, topic=topic, poses_topic=poses_topic)
+    pre_kw: dict[str, Any] = dict(sensor=sensor, poses=poses, sequences=sequences, topic=topic, poses_topic=poses_topic)
     pre_kw |= dict(frames=frames, workers=workers, residuals=residuals)
     stores, pre_sec, warnings = _stores(input, out, pre_kw, force, progress, executor)
-    method = "geometric" if model is None else "network"
     chunk = default_chunk(executor, chunk)
 
     # stage 2: labels, every store's tasks in one list so that the executor spreads them all
     seg_t0 = time.perf_counter()
     plans = [
         _segment_tasks(s, model=None if model is None else Path(model), device=device, batch=batch, force=force,
-                       geometric=geometric or {}, chunk=chunk)
+                       geometric=geometric or {}, chunk=chunk, method=method)
         for s in stores
     ]  # fmt: skip
     all_tasks = [t for _, _, tasks in plans for t in tasks]

@@ -1,5 +1,5 @@
-"""segment: per-point moving / static labels for every scan of a store, by the SG-MOS network or the geometric
-method, as SemanticKITTI .label files (9 static, 251 moving, original point order); resumable.
+"""segment: per-point moving / static labels for every scan of a store, by the SG-MOS network, the geometric
+method or the DUFOMap peer, as SemanticKITTI .label files (9 static, 251 moving, original point order); resumable.
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ from .segment_result import SegmentResult
 
 METHOD_NETWORK = "network"
 METHOD_GEOMETRIC = "geometric"
+METHOD_DUFOMAP = "dufomap"  # the peer (pipelines/segment_dufomap.py), for comparison
 
 
 def network_meta(store: SequenceStore, meta: dict[str, Any], digest: str) -> dict[str, Any]:
@@ -188,7 +189,8 @@ def segment(
     executor: Executor | None = None,
     chunk: int | None = None,
 ) -> SegmentResult:
-    """Either method behind one call: network when a checkpoint is given (or asked for), else geometric."""
+    """Every method behind one call: network when a checkpoint is given (or asked for), else geometric (or
+    dufomap when asked for)."""
     method = method or (METHOD_NETWORK if model_path is not None else METHOD_GEOMETRIC)
     if method == METHOD_NETWORK:
         if model_path is None:
@@ -206,10 +208,14 @@ def segment(
             executor=executor,
             chunk=chunk,
         )
-    if method != METHOD_GEOMETRIC:
-        raise ConfigError(f"--method must be network or geometric, got {method!r}")
+    if method not in (METHOD_GEOMETRIC, METHOD_DUFOMAP):
+        raise ConfigError(f"--method must be network, geometric or dufomap, got {method!r}")
     if model_path is not None:
         raise ConfigError("--model is used by --method network only")
+    if method == METHOD_DUFOMAP:
+        from .segment_dufomap import segment_dufomap  # the optional peer: imported only when used
+
+        return segment_dufomap(store, out_dir, force=force, progress=progress, executor=executor)
     from .segment_geometric import segment_geometric  # numba-heavy: imported only when used
 
     return segment_geometric(store, out_dir, force=force, progress=progress, executor=executor, chunk=chunk)

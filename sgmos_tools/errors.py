@@ -22,6 +22,14 @@ class ConfigError(SgmosError):
     """An option or configuration value is invalid (unknown sensor, bad range, ...)."""
 
 
+class MissingExtraError(ConfigError):
+    """An optional dependency is not installed: names the extra that installs it."""
+
+    def __init__(self, what: str, extra: str) -> None:
+        self.extra = extra
+        super().__init__(f'{what} needs an optional dependency: pip install "sgmos-tools[{extra}]"')
+
+
 class StoreError(InputError):
     """A sequence store cannot be opened, written or resumed as asked."""
 
