@@ -76,7 +76,66 @@ def _model_facts(d: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n\n`python benchmarks/model_facts.py --json-out benchmarks/results/model-facts.json`.\n"
 
 
+SHUTTER = {"off": "off", "on": "rolling, deskewed", "raw": "rolling, stored skewed"}
+
+
+def _peers(d: dict[str, Any]) -> str:
+    """bench_peers.py: the geometric method beside DUFOMap on the same stores, one line per store."""
+    by: dict[tuple[Any, ...], dict[str, dict[str, Any]]] = {}
+    for r in d["rows"]:
+        by.setdefault((r["data"], r["sensor"], r["seed"], r["skew"], r["poses"]), {})[r["method"]] = r
+
+    def pair(a: dict[str, Any], b: dict[str, Any], key: str, fmt: str = "{:.1f}", scale: float = 100.0) -> str:
+        return " / ".join("-" if x.get(key) is None else fmt.format(scale * x[key]) for x in (a, b))
+
+    def triple(r: dict[str, Any]) -> str:
+        return "-" if "AA" not in r else f"{r['SA']:.2f} / {r['DA']:.2f} / {r['AA']:.2f}"
+
+    sim = [
+        "| sensor | rolling shutter | scans | moving IoU % ours / DUFOMap | precision % | recall % "
+        "| map SA / DA / AA ours | map SA / DA / AA DUFOMap | s/scan ours / DUFOMap |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    real = [
+        "| real data | poses | scans | frame 0: movers found ours / DUFOMap | false positives | moving IoU % "
+        "| s/scan ours / DUFOMap |",
+        "|---|---|---:|---:|---:|---:|---:|",
+    ]
+    for (data, sensor, _seed, skew, poses), m in by.items():
+        g, u = m["geometric"], m["dufomap"]
+        secs = pair(g, u, "s_per_scan", "{:.2f}", 1.0)
+        if data == "kitti":
+            real.append(
+                f"| {sensor} | {poses} | {g['scans']} | {g['found']} / {u['found']} of {g['of']} | "
+                f"{g['false_positives']:,} / {u['false_positives']:,} | {pair(g, u, 'iou_moving')} | {secs} |"
+            )
+        else:
+            sim.append(
+                f"| {sensor} | {SHUTTER.get(skew, skew)} | {g['scans']} | {pair(g, u, 'iou_moving')} | "
+                f"{pair(g, u, 'precision')} | {pair(g, u, 'recall')} | {triple(g)} | {triple(u)} | {secs} |"
+            )
+    p = d["dufomap_params"]
+    seeds = ", ".join(str(s) for s in d["seeds"])
+    dilate = f" (nor within {d['dilate']:g} m of one)" if d["dilate"] else ""
+    which = "settings changed from its paper's" if d.get("dufomap_overrides") else "its paper's settings"
+    foot = (
+        f"Simulated drives: seed {seeds} (no setting of either method was chosen on it), {d['frames']} scans, exact "
+        f"poses; ours on uniform images {d['width']} columns wide. Both methods on {d['threads']} threads "
+        f"({d['cores']} cores shared with other jobs, so seconds are indicative). DUFOMap {d['dufomap_version']} "
+        f"with {which}: {p['resolution']:g} m voxels, d_s {p['d_s']:g}, d_p {p['d_p']}, points "
+        f"{p['min_range']:g}-{p['max_range']:g} m integrated, propagation {'on' if p['propagate'] else 'off'}, "
+        f"clustering {'on' if p['cluster'] else 'off'}. Maps: every point not labelled moving{dilate}"
+        ", raw resolution, scored by the benchmark's rule (a GT point is kept when the map has a point within 0.05 m). "
+        f"`python benchmarks/bench_peers.py --frames {d['frames']} --json-out benchmarks/results/peers.json`."
+    )
+    out = "\n".join(sim) + "\n"
+    if len(real) > 2:
+        out += "\n" + "\n".join(real) + "\n"
+    return out + "\n" + foot + "\n"
+
+
 RENDERERS: dict[str, Callable[[dict[str, Any]], str]] = {
+    "peers": _peers,
     "map-scores": _map_scores,
     "threads": _threads,
     "model-facts": _model_facts,

@@ -64,3 +64,40 @@ def test_render_rewrites_only_inside_the_markers(tmp_path: Path) -> None:
     assert mod.render(out, tmp_path) == out  # idempotent
     with pytest.raises(SystemExit, match="threads.json"):
         mod.render("<!-- BEGIN table:threads -->\n<!-- END table:threads -->\n", tmp_path)
+
+
+def test_peers_table_pairs_the_methods_of_each_store(tmp_path: Path) -> None:
+    """bench_peers.py's JSON: one line per store with ours / DUFOMap side by side, real data in its own table."""
+    mod = _script()
+    base = {"data": "sim", "sensor": "vlp32c-beams", "seed": 7, "skew": "on", "poses": "exact", "scans": 30}
+    rows = [
+        {**base, "method": "geometric", "iou_moving": 0.87, "precision": 0.9, "recall": 0.95, "SA": 99.5, "DA": 90.0,
+         "AA": 94.6, "s_per_scan": 0.5},
+        {**base, "method": "dufomap", "iou_moving": 0.725, "precision": 0.8, "recall": 0.88, "SA": 99.9, "DA": 71.0,
+         "AA": 84.2, "s_per_scan": 0.25},
+        {"data": "kitti", "sensor": "hdl64 (KITTI 00, frames 0-5)", "seed": None, "skew": "real", "poses": "dataset",
+         "scans": 6, "method": "geometric", "found": 85, "of": 88, "false_positives": 10, "iou_moving": 0.867,
+         "s_per_scan": 2.4},
+        {"data": "kitti", "sensor": "hdl64 (KITTI 00, frames 0-5)", "seed": None, "skew": "real", "poses": "dataset",
+         "scans": 6, "method": "dufomap", "found": 0, "of": 88, "false_positives": 5297, "iou_moving": 0.0,
+         "s_per_scan": 1.3},
+    ]  # fmt: skip
+    params = {"resolution": 0.1, "d_s": 0.2, "d_p": 2, "min_range": 0.2, "max_range": 50.0, "propagate": True,
+              "cluster": False}  # fmt: skip
+    meta = {"frames": 30, "seeds": [7], "width": 512, "threads": 2, "cores": 2, "dilate": 0.0,
+            "dufomap_version": "1.1.1", "dufomap_params": params, "dufomap_overrides": {}, "rows": rows}  # fmt: skip
+    (tmp_path / "peers.json").write_text(json.dumps(meta))
+    out = mod.render("<!-- BEGIN table:peers -->\n<!-- END table:peers -->\n", tmp_path)
+    assert (
+        "| vlp32c-beams | rolling, deskewed | 30 | 87.0 / 72.5 | 90.0 / 80.0 | 95.0 / 88.0 | 99.50 / 90.00 / 94.60 "
+        "| 99.90 / 71.00 / 84.20 | 0.50 / 0.25 |" in out
+    )
+    assert (
+        "| hdl64 (KITTI 00, frames 0-5) | dataset | 6 | 85 / 0 of 88 | 10 / 5,297 | 86.7 / 0.0 | 2.40 / 1.30 |" in out
+    )
+    assert "its paper's settings: 0.1 m voxels, d_s 0.2, d_p 2, points 0.2-50 m" in out
+    meta["dufomap_overrides"] = {"d_p": 1}
+    (tmp_path / "peers.json").write_text(json.dumps(meta))
+    assert "settings changed from its paper's" in mod.render(
+        "<!-- BEGIN table:peers -->\n<!-- END table:peers -->\n", tmp_path
+    )
