@@ -98,6 +98,20 @@ def kitti_frame0(store: SequenceStore, pred: Path, raw_label: np.ndarray) -> dic
             "precision": tp / max(tp + fp, 1), "recall": tp / max(tp + fn, 1)}  # fmt: skip
 
 
+def command(a: argparse.Namespace) -> str:
+    """The command line that reproduces these rows (without the work folder; the JSON to the usual place)."""
+    parts = ["python benchmarks/bench_peers.py", f"--frames {a.frames}", "--seeds " + " ".join(map(str, a.seeds)),
+             "--skews " + " ".join(a.skews), f"--threads {a.threads}"]  # fmt: skip
+    if a.sensors != SENSORS:
+        parts.append("--sensors " + " ".join(a.sensors))
+    if a.dufomap:
+        parts.append("--dufomap " + " ".join(a.dufomap))
+    if a.dilate:
+        parts.append(f"--dilate {a.dilate:g}")
+    parts.append("--no-kitti" if a.no_kitti else "--kitti-poses " + " ".join(a.kitti_poses))
+    return " ".join([*parts, "--json-out benchmarks/results/peers.json"])
+
+
 def warm_up(store: SequenceStore) -> None:
     """Load the geometric method's compiled kernels (numba's disk cache) before anything is timed."""
     from sgmos_tools.detect import GeometricDetector, GeometricParams
@@ -136,15 +150,18 @@ def main() -> None:
 
     meta = {"benchmark": "peers", "frames": a.frames, "seeds": a.seeds, "width": a.width, "threads": a.threads,
             "dilate": a.dilate, "dufomap_version": dufomap_version(), "cores": len(os.sched_getaffinity(0)),
-            "dufomap_params": DufomapParams.from_kwargs(**dufo).to_dict(), "dufomap_overrides": dufo}  # fmt: skip
+            "dufomap_params": DufomapParams.from_kwargs(**dufo).to_dict(), "dufomap_overrides": dufo,
+            "dufomap_defaults": DufomapParams().to_dict(), "command": command(a)}  # fmt: skip
 
     if a.append and a.json_out is not None and a.json_out.is_file():
         old = json.loads(a.json_out.read_text())
-        differ = [k for k in meta if k not in ("seeds",) and old.get(k) != meta[k]]
+        differ = [k for k in meta if k not in ("seeds", "command") and old.get(k) != meta[k]]
         if differ:
             raise SystemExit(f"--append: {a.json_out} was written with other {', '.join(differ)}")
         rows.extend(old["rows"])
         meta["seeds"] = sorted(set(old["seeds"]) | set(a.seeds))
+        meta["appended"] = [*old.get("appended", []), meta["command"] + " --append"]
+        meta["command"] = old["command"]
 
     def emit(row: dict[str, Any]) -> None:
         """Print a row and rewrite the JSON with every row so far (a long run stopped early keeps its rows)."""

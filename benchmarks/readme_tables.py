@@ -117,7 +117,12 @@ def _peers(d: dict[str, Any]) -> str:
     p = d["dufomap_params"]
     seeds = ", ".join(str(s) for s in d["seeds"])
     dilate = f" (nor within {d['dilate']:g} m of one)" if d["dilate"] else ""
-    which = "settings changed from its paper's" if d.get("dufomap_overrides") else "its paper's settings"
+    changed = d.get("dufomap_overrides") or {}
+    which = "its paper's settings (its Python main.py's)"
+    if changed:
+        swaps = ", ".join(f"{k} {v:g} for {d['dufomap_defaults'][k]:g}" for k, v in changed.items())
+        which = f"its paper's settings but {swaps} (the choice is explained beside the table)"
+    commands = [d.get("command", "python benchmarks/bench_peers.py"), *d.get("appended", [])]
     foot = (
         f"Simulated drives: seed {seeds} (no setting of either method was chosen on it), {d['frames']} scans, exact "
         f"poses; ours on uniform images {d['width']} columns wide. Both methods on {d['threads']} threads "
@@ -126,7 +131,8 @@ def _peers(d: dict[str, Any]) -> str:
         f"{p['min_range']:g}-{p['max_range']:g} m integrated, propagation {'on' if p['propagate'] else 'off'}, "
         f"clustering {'on' if p['cluster'] else 'off'}. Maps: every point not labelled moving{dilate}"
         ", raw resolution, scored by the benchmark's rule (a GT point is kept when the map has a point within 0.05 m). "
-        f"`python benchmarks/bench_peers.py --frames {d['frames']} --json-out benchmarks/results/peers.json`."
+        + " then ".join(f"`{c}`" for c in commands)
+        + "."
     )
     out = "\n".join(sim) + "\n"
     if len(real) > 2:

@@ -95,9 +95,10 @@ def test_peers_table_pairs_the_methods_of_each_store(tmp_path: Path) -> None:
     assert (
         "| hdl64 (KITTI 00, frames 0-5) | dataset | 6 | 85 / 0 of 88 | 10 / 5,297 | 86.7 / 0.0 | 2.40 / 1.30 |" in out
     )
-    assert "its paper's settings: 0.1 m voxels, d_s 0.2, d_p 2, points 0.2-50 m" in out
+    assert "its paper's settings (its Python main.py's): 0.1 m voxels, d_s 0.2, d_p 2, points 0.2-50 m" in out
     meta["dufomap_overrides"] = {"d_p": 1}
+    meta["dufomap_defaults"] = params
     (tmp_path / "peers.json").write_text(json.dumps(meta))
-    assert "settings changed from its paper's" in mod.render(
+    assert "its paper's settings but d_p 1 for 2 (the choice" in mod.render(
         "<!-- BEGIN table:peers -->\n<!-- END table:peers -->\n", tmp_path
     )
