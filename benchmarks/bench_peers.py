@@ -69,7 +69,7 @@ def simulated_store(work: Path, name: str, seed: int, frames: int, skew: str, wi
         done.write_text("ok\n")
     src = raw / "sim.mcap" if mcap else raw / "sequences" / "00"
     sensor = get_sensor(name).with_projection("uniform").with_resolution(W=width)
-    kw = {"poses_topic": "/pose"} if mcap else {"poses": "dataset"}
+    kw: dict[str, Any] = {"poses_topic": "/pose"} if mcap else {"poses": "dataset"}
     out = work / f"store-{name}-{seed}-{frames}-{skew}-{width}"
     # force: the log's own sensor at another width (declared 64 x 2080, used 64 x 512) is refused otherwise
     (res,) = preprocess_input(src, out, sensor=sensor, workers=1, force=True, deskew="off" if skew == "raw" else "auto",

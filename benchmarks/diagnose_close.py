@@ -41,12 +41,20 @@ def store_for(work: Path, sensor: str, seed: int, frames: int, width: int) -> Se
     return SequenceStore(out)
 
 
+def gt_labels(store: SequenceStore, t: int) -> np.ndarray:
+    """Scan t's raw ground-truth labels (int64); the simulator always writes them."""
+    raw = store.labels(t)
+    if raw is None:
+        raise SystemExit(f"{store.root} has no ground-truth labels")
+    return raw.astype(np.int64)
+
+
 def missed_views(store: SequenceStore, det: GeometricDetector, near: float) -> list[tuple[int, int]]:
     """(scan, instance) of the moving objects nearer than ``near`` metres that the detector misses whole."""
     out = []
     for t in range(len(store)):
         moving = det.detect(t).moving
-        raw = store.labels(t).astype(np.int64)
+        raw = gt_labels(store, t)
         gt = to_mos(raw) == MOS_MOVING
         r = np.linalg.norm(store.points(t)[:, :3], axis=1)
         for k in np.unique((raw >> 16)[gt]):
@@ -82,7 +90,7 @@ def main() -> None:
         v: GeometricDetector(store, GeometricParams(**parse_overrides(v.split()))) for v in a.variants
     }
     for t, k in views:
-        raw = store.labels(t).astype(np.int64)
+        raw = gt_labels(store, t)
         m = (to_mos(raw) == MOS_MOVING) & ((raw >> 16) == k)
         c = store.points(t)[m, :3].mean(axis=0)
         name = RAW_NAMES.get(int(raw[m][0] & 0xFFFF), "?")

@@ -57,6 +57,13 @@ def reference_labels(store: SequenceStore) -> list[np.ndarray]:
     return [np.asarray(d.segment(w, T, cloud_transform=False)) for w, T in world]
 
 
+def _truth(store: SequenceStore) -> np.ndarray:
+    """Every scan's ground-truth moving mask, concatenated (the simulator labels every point)."""
+    labels = [store.labels(i) for i in range(len(store))]
+    assert all(raw is not None for raw in labels)
+    return np.concatenate([to_mos(raw) == MOS_MOVING for raw in labels if raw is not None])
+
+
 def _predictions(out: Path, store: SequenceStore) -> list[np.ndarray]:
     return [read_prediction(out, n, expected=store.num_points(i)) for i, n in enumerate(store.names)]
 
@@ -73,12 +80,12 @@ def test_cli_labels_equal_the_package_called_directly(store: SequenceStore) -> N
         assert set(np.unique(pred)) <= {9, 251}
         np.testing.assert_array_equal(pred == 251, want == 1, err_msg=f"scan {i}")
         moving += int(np.count_nonzero(want == 1))
-    truth = np.concatenate([to_mos(store.labels(i)) == MOS_MOVING for i in range(len(store))])
+    truth = _truth(store)
     hit = np.concatenate(ours) == 251
     # a real answer, not all-static or all-moving: DUFOMap finds most of the simulated movers, few false ones
     assert 0.5 * truth.sum() < np.count_nonzero(hit & truth) and np.count_nonzero(hit & ~truth) < 0.01 * truth.sum()
     meta = read_meta(store.predictions_dir)
-    assert meta["method"] == "dufomap" and meta["dufomap_version"] == "1.1.1"
+    assert meta is not None and meta["method"] == "dufomap" and meta["dufomap_version"] == "1.1.1"
     assert meta["params"] == {"resolution": 0.1, "d_s": 0.2, "d_p": 2, "min_range": 0.2, "max_range": 50.0,
                               "propagate": True, "cluster": False, "hit_extension": True,
                               "ray_passthrough_hits": False}  # fmt: skip
@@ -93,7 +100,7 @@ def test_every_reader_of_predictions_takes_its_labels(store: SequenceStore, tmp_
     ev = runner.invoke(app, ["evaluate", str(pred), "--gt", str(store.root), "--json"])
     assert ev.exit_code == 0, ev.output
     hit = np.concatenate(_predictions(pred, store)) == 251
-    truth = np.concatenate([to_mos(store.labels(i)) == MOS_MOVING for i in range(len(store))])
+    truth = _truth(store)
     iou = np.count_nonzero(hit & truth) / np.count_nonzero(hit | truth)
     assert json.loads(ev.output)["overall"]["iou_moving"] == pytest.approx(iou)
     # the store's own predictions/ (the first test may have written them; here written afresh)
