@@ -26,7 +26,7 @@ def test_readme_tables_match_the_benchmark_json() -> None:
     docs = mod.documents()
     assert docs[0] == ROOT / "README.md" and set(docs[1:]) == set((ROOT / "docs").rglob("*.md"))
     names = [m["name"] for path in docs for m in mod.BLOCK.finditer(path.read_text())]
-    assert sorted(names) == ["map-scores", "model-facts", "threads"]  # each table once, wherever it lives
+    assert sorted(names) == ["map-scores", "model-facts", "peers", "threads"]  # each table once, wherever it lives
     assert mod.stale(docs) == [], "stale tables: run python benchmarks/readme_tables.py"
 
 
