@@ -320,3 +320,36 @@ def test_slug_follows_github() -> None:
     assert slug("Datasets and fleets: `--executor serial|processes|ray`") == (
         "datasets-and-fleets---executor-serialprocessesray"
     )
+
+
+def missing_code_names(text: str) -> list[str]:
+    """``sgmos_tools.a.b`` names and ``sgmos_tools/a/b.py`` paths in ``text`` that no longer exist in the code."""
+    import importlib
+
+    wrong = [p for p in re.findall(r"sgmos_tools/[\w/]+\.py", text) if not (ROOT / p).is_file()]
+    for name in sorted(set(re.findall(r"sgmos_tools(?:\.[A-Za-z_]\w*)+", text))):
+        parts = name.split(".")
+        obj: object = None
+        for k in range(len(parts), 0, -1):
+            try:
+                obj = importlib.import_module(".".join(parts[:k]))
+            except ImportError:
+                continue
+            break
+        for attr in parts[k:]:
+            if not hasattr(obj, attr):
+                wrong.append(name)
+                break
+            obj = getattr(obj, attr)
+    return wrong
+
+
+@pytest.mark.parametrize("path", [*DOCS, ROOT / "tests" / "README.md"], ids=_name)
+def test_every_module_and_path_named_exists(path: Path) -> None:
+    """After a move of modules, a page that still names the old place fails here, not in a reader's shell."""
+    assert missing_code_names(path.read_text()) == []
+
+
+def test_the_name_checker_reports_old_places() -> None:
+    text = "see `sgmos_tools/io/mcap_log.py` and `sgmos_tools.io.logs.mcap.McapScanWriter`, not sgmos_tools.store.Nope"
+    assert missing_code_names(text) == ["sgmos_tools/io/mcap_log.py", "sgmos_tools.store.Nope"]
