@@ -16,6 +16,9 @@ def info(
         Path, typer.Argument(help="A sequence store, or a log (.mcap, ROS 2 bag, .bag) to list its topics.")
     ],
     json: JsonOpt = False,
+    verify: Annotated[
+        bool, typer.Option("--verify", help="Also read every file of a store and check it (as `sgmos-tools verify`).")
+    ] = False,
 ) -> None:
     """Print a store's manifest and statistics, or a log's topics, types, counts and time range.
 
@@ -23,7 +26,15 @@ def info(
 
       sgmos-tools info stores/08
       sgmos-tools info drive.mcap --json
+      sgmos-tools info stores/08 --verify
     """
+    if verify:
+        from .verify import report_store
+
+        if not report_store(path, json):
+            raise typer.Exit(2)
+        if json:
+            return
     from sgmos_tools.pipelines.info import describe
 
     data = describe(path)

@@ -9,6 +9,7 @@ import typer
 from . import build_map, evaluate, evaluate_map, import_weights, info, preprocess, render, run, segment, simulate, train
 from . import export as export_cmd
 from . import variants as variants_cmd
+from . import verify as verify_cmd
 
 app = typer.Typer(
     name="sgmos-tools",
@@ -29,6 +30,7 @@ DATA, MODEL, MAP = "Data", "Segmentation", "Maps"
 
 app.command("preprocess", rich_help_panel=DATA)(preprocess.preprocess)
 app.command("info", rich_help_panel=DATA)(info.info)
+app.command("verify", rich_help_panel=DATA)(verify_cmd.verify)
 app.command("simulate", rich_help_panel=DATA)(simulate.simulate)
 app.command("render", rich_help_panel=DATA)(render.render)
 app.command("build-map", rich_help_panel=MAP)(build_map.build_map)

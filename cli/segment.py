@@ -85,6 +85,13 @@ def segment(
             executor=ex,
             chunk=chunk,
         )
+    if r.repaired:
+        stderr_console().print(
+            f"[yellow]warning:[/] rewrote {len(r.repaired)} damaged prediction(s) found on resuming, first "
+            f"{r.repaired[0]}",
+            highlight=False,
+            soft_wrap=True,
+        )
     console.print(
         f"segment: {r.scans} scans ({r.skipped} already done), {r.moving_points:,} of {r.total_points:,} points "
         f"moving ({100 * r.moving_points / max(r.total_points, 1):.2f} %), {r.seconds:.1f} s, "

@@ -220,7 +220,7 @@ def preprocess_source(
         """Check, deskew, project and store one scan (runs on a worker thread; the numba kernel releases the GIL)."""
         twist, to_end = item.twist, item.to_end
         scan, check, time_problem = item.checked or _checked(item.scan, sensor, source.path)
-        if writer.is_done(scan.name):
+        if writer.is_done(scan.name, scan.points.shape[0]):  # re-checks its files; False when damaged
             return scan, writer.range_image(scan.name), True, check, time_problem
         points, raw = scan.points, None
         # deskew (issue 10) with the checked times only: a scan whose times were dropped stays as it is
@@ -274,6 +274,8 @@ def preprocess_source(
         raise InputError(source.path, "holds no scans")
     warnings.extend(getattr(source, "warnings", []))  # log sources: damage, duplicates, missing fields
     warnings.extend(checks.warnings())  # degenerate scans and point times: one summary each
+    if (repaired := writer.repair_note()) is not None:  # damaged scans of a resumed store, written again
+        warnings.append(repaired)
     if ring_misfits:
         warnings.append(
             f"{source.path.name}: the ring field of {len(ring_misfits)} scans (first {min(ring_misfits)}) does not "

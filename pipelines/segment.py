@@ -13,11 +13,14 @@ import numpy as np
 from sgmos_tools.errors import CheckpointError, ConfigError
 from sgmos_tools.labels import MOS_MOVING, PRED_MOVING
 from sgmos_tools.store import SequenceStore, open_store
+from sgmos_tools.store.lock import store_lock
 from sgmos_tools.store.predictions import (
+    compact_records,
     discard_partial_predictions,
     is_predicted,
     prepare_predictions_dir,
     read_prediction,
+    take_repairs,
     write_prediction,
 )
 
@@ -84,7 +87,7 @@ def network_tasks(
     out = Path(out_dir) if out_dir is not None else store.predictions_dir
     params = network_meta(store, meta, file_sha256(model_path))
     params["save_prob"] = bool(save_prob)
-    prepare_predictions_dir(out, params, force=force)
+    prepare_predictions_dir(out, params, force=force, store=store)
     todo = [t for t, name in enumerate(store.names) if not is_predicted(out, name)]
     pending = set(todo)
     done = [t for t in range(len(store)) if t not in pending]
@@ -159,18 +162,20 @@ def segment_store(
     t0 = time.perf_counter()
     if not isinstance(store, SequenceStore):
         store = open_store(store)
-    out, done, tasks = network_tasks(store, out_dir, model_path=model_path, device=device, batch=batch,
-                                     workers=workers, force=force, save_prob=save_prob,
-                                     chunk=default_chunk(executor, chunk))  # fmt: skip
-    moving = total = 0
-    for t in done:
-        n = store.num_points(t)
-        moving += int(np.count_nonzero(read_prediction(out, store.names[t], expected=n) == PRED_MOVING))
-        total += n
-    counts = executor.map(tasks, "segment (network)", progress)
+    with store_lock(store.root, "segment"):  # one writer at a time (readers are never blocked)
+        out, done, tasks = network_tasks(store, out_dir, model_path=model_path, device=device, batch=batch,
+                                         workers=workers, force=force, save_prob=save_prob,
+                                         chunk=default_chunk(executor, chunk))  # fmt: skip
+        moving = total = 0
+        for t in done:
+            n = store.num_points(t)
+            moving += int(np.count_nonzero(read_prediction(out, store.names[t], expected=n) == PRED_MOVING))
+            total += n
+        counts = executor.map(tasks, "segment (network)", progress)
+        compact_records(out)
     moving += sum(c[0] for c in counts)
     total += sum(c[1] for c in counts)
-    return SegmentResult(len(store), moving, total, len(done), time.perf_counter() - t0, out)
+    return SegmentResult(len(store), moving, total, len(done), time.perf_counter() - t0, out, take_repairs(out))
 
 
 def segment(

@@ -18,11 +18,14 @@ import numpy as np
 from sgmos_tools.detect import GeometricDetector, GeometricParams
 from sgmos_tools.labels import PRED_MOVING
 from sgmos_tools.store import SequenceStore, open_store
+from sgmos_tools.store.lock import store_lock
 from sgmos_tools.store.predictions import (
+    compact_records,
     discard_partial_predictions,
     is_predicted,
     prepare_predictions_dir,
     read_prediction,
+    take_repairs,
     write_prediction,
 )
 
@@ -139,7 +142,7 @@ def geometric_tasks(
     """Prepare the predictions folder (here, once) and cut the sequence into tasks of ``chunk`` scans."""
     gp = GeometricParams.from_kwargs(**params)
     out = Path(out_dir) if out_dir is not None else store.predictions_dir
-    prepare_predictions_dir(out, geometric_meta(store, gp), force=force)
+    prepare_predictions_dir(out, geometric_meta(store, gp), force=force, store=store)
     tasks = [
         Task(f"segment {store.root.name} {r.start}:{r.stop}", label_scans, (store.root, out, params, r))
         for r in chunks(len(store), chunk)
@@ -166,8 +169,10 @@ def segment_geometric(
     t0 = time.perf_counter()
     if not isinstance(store, SequenceStore):
         store = open_store(store)
-    out, tasks = geometric_tasks(store, out_dir, force=force, chunk=default_chunk(executor, chunk), **params)
-    counts = executor.map(tasks, "segment (geometric)", progress)
+    with store_lock(store.root, "segment"):  # one writer at a time (readers are never blocked)
+        out, tasks = geometric_tasks(store, out_dir, force=force, chunk=default_chunk(executor, chunk), **params)
+        counts = executor.map(tasks, "segment (geometric)", progress)
+        compact_records(out)
     return SegmentResult(
         scans=len(store),
         moving_points=sum(c[0] for c in counts),
@@ -175,4 +180,5 @@ def segment_geometric(
         skipped=sum(c[2] for c in counts),
         seconds=time.perf_counter() - t0,
         out_dir=out,
+        repaired=take_repairs(out),
     )

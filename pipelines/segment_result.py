@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 
@@ -14,6 +14,7 @@ class SegmentResult:
     skipped: int
     seconds: float
     out_dir: Path
+    repaired: list[str] = field(default_factory=list)  # damaged predictions found on resuming, predicted again
 
     @property
     def moving_fraction(self) -> float:

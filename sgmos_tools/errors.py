@@ -32,3 +32,21 @@ class CheckpointError(InputError):
 
 class TaskError(SgmosError):
     """A task of a distributed run kept failing (its worker died) after every retry allowed."""
+
+
+class StoreDamagedError(StoreError):
+    """A file a store promises is missing, cut short, garbled or of the wrong shape; ``rebuild`` is the command
+    that writes it again (so the one-line message tells the user what to run)."""
+
+    def __init__(self, path: str | Path | None, problem: str, rebuild: str | None = None) -> None:
+        self.rebuild = rebuild
+        super().__init__(path, f"{problem}; rebuild: {rebuild}" if rebuild else problem)
+        self.problem = problem
+
+
+class StoreLockedError(StoreError):
+    """Another process is writing the store (it holds the store's lock); ``pid`` is the holder's, when known."""
+
+    def __init__(self, path: str | Path, problem: str, pid: int | None = None) -> None:
+        self.pid = pid
+        super().__init__(path, problem)

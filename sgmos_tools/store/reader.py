@@ -1,4 +1,9 @@
-"""Read access to a finished store (:class:`SequenceStore`), memory-mapping its per-scan arrays."""
+"""Read access to a finished store (:class:`SequenceStore`), memory-mapping its per-scan arrays.
+
+This is the one door every command reads a store through: each file is checked as it is read (size, the digest
+recorded when it was written, the .npy header, dtype and shape against the manifest), and whatever is wrong
+becomes a :class:`StoreDamagedError` naming the file, the problem and the command that rebuilds it.
+"""
 
 from __future__ import annotations
 
@@ -6,10 +11,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import StoreError
-from ..io.kitti import read_bin, read_label
+from ..errors import StoreDamagedError, StoreError
+from ..io.kitti import read_bin
 from ..sensors.model import Sensor
-from .manifest import read_manifest
+from .files import Expect, Record, load_npy, mmap_npy, preprocess_command, read_checked, read_digests, scan_expect
+from .files import scan_file as _scan_file
+from .manifest import MANIFEST, manifest_problems, read_manifest
 
 
 class SequenceStore:
@@ -22,12 +29,45 @@ class SequenceStore:
             raise StoreError(
                 self.root, "store is incomplete (interrupted preprocess); rerun the same command to resume"
             )
+        bad = manifest_problems(self.manifest)
+        if bad:
+            raise StoreDamagedError(
+                self.root / MANIFEST, bad[0], preprocess_command(self.root, self.manifest, extra=" --force")
+            )
         self.sensor = Sensor.from_dict(self.manifest["sensor"])
         self.names: list[str] = [s["name"] for s in self.manifest["scans"]]
         self._npoints = [int(s["points"]) for s in self.manifest["scans"]]
         ref = self.manifest.get("points_ref")
         self._points_dir = Path(ref) if ref else self.root / "points"
         self._poses: np.ndarray | None = None
+        self._records: dict[str, Record] | None = None
+
+    @property
+    def rebuild(self) -> str:
+        """The command that rewrites this store's damaged files (a resumed preprocess)."""
+        return preprocess_command(self.root, self.manifest)
+
+    @property
+    def records(self) -> dict[str, Record]:
+        """Size and digest of each file as written (empty for a store written before digests were recorded)."""
+        if self._records is None:
+            got = read_digests(self.root)
+            self._records = {} if got is None else got[0]
+        return self._records
+
+    def _scan_path(self, kind: str, i: int) -> tuple[Path, str]:
+        rel = _scan_file(kind, self.names[i])
+        return self.root / rel, rel
+
+    def _load(self, kind: str, i: int) -> np.ndarray:
+        path, rel = self._scan_path(kind, i)
+        expect = scan_expect(kind, self.sensor.H, self.sensor.W, self._npoints[i])
+        return load_npy(path, expect, self.records.get(rel), self.rebuild)
+
+    def _raw(self, kind: str, i: int) -> bytes:
+        path, rel = self._scan_path(kind, i)
+        expect = scan_expect(kind, self.sensor.H, self.sensor.W, self._npoints[i])
+        return read_checked(path, expect, self.records.get(rel), self.rebuild)
 
     def __len__(self) -> int:
         return len(self.names)
@@ -47,12 +87,15 @@ class SequenceStore:
     def poses(self) -> np.ndarray:
         """(N, 4, 4) float64 LiDAR-frame poses (world <- scan)."""
         if self._poses is None:
-            self._poses = np.load(self.root / "poses.npy")
+            expect = Expect("<f8", (len(self), 4, 4))
+            self._poses = load_npy(self.root / "poses.npy", expect, self.records.get("poses.npy"), self.rebuild)
         return self._poses
 
     @property
     def times(self) -> np.ndarray:
-        return np.load(self.root / "times.npy")
+        """(N,) float64 scan times in seconds."""
+        expect = Expect("<f8", (len(self),))
+        return load_npy(self.root / "times.npy", expect, self.records.get("times.npy"), self.rebuild)
 
     @property
     def stats(self) -> dict[str, list[float]] | None:
@@ -69,34 +112,38 @@ class SequenceStore:
         return self.root / sub / f"{self.names[i]}{ext}"
 
     def range_image(self, i: int, *, mmap: bool = False) -> np.ndarray:
-        """(5, H, W) float32 range, x, y, z, intensity (range -1 where empty)."""
-        return np.load(self._file("range", i, ".npy"), mmap_mode="r" if mmap else None)
+        """(5, H, W) float32 range, x, y, z, intensity (range -1 where empty); ``mmap`` checks the header and size
+        only (the digest would read the whole file)."""
+        if mmap:
+            path, _ = self._scan_path("range", i)
+            return mmap_npy(path, scan_expect("range", self.sensor.H, self.sensor.W, 0), self.rebuild)
+        return self._load("range", i)
 
     def index_map(self, i: int) -> np.ndarray:
         """(H, W) int32: which point won each pixel, -1 when empty."""
-        return np.load(self._file("index", i, ".npy"))
+        return self._load("index", i)
 
     def pixels(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """(row, col) int32 of every point of scan i, -1 for invalid points. Checked here, once for every kernel
         that indexes an image by them without bounds checks: (2, N) and inside the sensor's image."""
         path = self._file("pixels", i, ".npy")
-        rc = np.load(path).astype(np.int32)
+        rc = self._load("pixels", i).astype(np.int32)
         n = self._npoints[i]
-        if rc.shape != (2, n):
-            raise StoreError(path, f"has pixels of shape {rc.shape}, expected (2, {n})")
         row, col = rc[0], rc[1]
         on = row >= 0
         if n and on.any():
             H, W = self.sensor.H, self.sensor.W
             if row.min() < -1 or row.max() >= H or col[on].min() < 0 or col[on].max() >= W:
-                raise StoreError(path, f"has pixels outside the {H} x {W} image")
+                raise StoreDamagedError(path, f"has pixels outside the {H} x {W} image", self.rebuild)
         return row, col
 
     def points(self, i: int) -> np.ndarray:
         """(N, 4) float32 points in the scan's original order (degenerate points filtered by preprocess, deskewed
         when the manifest says so)."""
         own = self._file("points", i, ".bin")
-        path = own if own.is_file() else self._points_dir / f"{self.names[i]}.bin"
+        if own.is_file() or self.manifest.get("points_ref") is None:
+            return np.frombuffer(self._raw("points", i), dtype="<f4").reshape(-1, 4).copy()
+        path = self._points_dir / f"{self.names[i]}.bin"  # the source's own file (KITTI), not the store's
         pts = read_bin(path)
         if pts.shape[0] != self._npoints[i]:
             raise StoreError(path, f"has {pts.shape[0]} points, the store recorded {self._npoints[i]}")
@@ -104,21 +151,25 @@ class SequenceStore:
 
     def raw_points(self, i: int) -> np.ndarray:
         """(N, 4) float32 points as the sensor reported them (before deskewing; ``points`` when not deskewed)."""
-        path = self.root / "raw_points" / f"{self.names[i]}.bin"
-        return read_bin(path) if path.is_file() else self.points(i)
+        path, rel = self._scan_path("raw_points", i)
+        if not path.is_file() and rel not in self.records:
+            return self.points(i)
+        return np.frombuffer(self._raw("raw_points", i), dtype="<f4").reshape(-1, 4).copy()
 
     def point_times(self, i: int) -> np.ndarray | None:
         """Per-point times of scan i (seconds relative to its stamp), or None when it has none usable."""
         path = self._file("point_times", i, ".npy")
-        if not self.has_point_times or not path.is_file():
+        if not self.has_point_times or (
+            not path.is_file() and _scan_file("point_times", self.names[i]) not in self.records
+        ):
             return None
-        return np.load(path)
+        return self._load("point_times", i)
 
     def labels(self, i: int) -> np.ndarray | None:
         """Raw SemanticKITTI labels (uint32) of scan i, or None when the source had none."""
         if not self.has_labels:
             return None
-        return read_label(self._file("labels", i, ".label"), expected=self._npoints[i])
+        return np.frombuffer(self._raw("labels", i), dtype="<u4").copy()
 
     @property
     def predictions_dir(self) -> Path:
