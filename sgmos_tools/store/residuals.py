@@ -18,9 +18,10 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import StoreError
-from ..io.atomic import atomic_save_npy
+from ..errors import StoreDamagedError, StoreError
 from ..sensors.model import Sensor
+from .files import DigestJournal, Expect, mmap_npy, npy_bytes, preprocess_command, problem, read_digests
+from .lock import store_lock
 from .manifest import params_digest, update_manifest
 from .reader import SequenceStore
 
@@ -65,13 +66,13 @@ def cached_residuals(store: SequenceStore, n: int, sensor: Sensor | None = None)
 def read_residuals(store: SequenceStore, t: int, n: int) -> np.ndarray:
     """(n, H, W) float32 cached residuals of scan t (the first n of the N stored)."""
     path = store.root / RESIDUALS_DIR / f"{store.names[t]}.npy"
-    try:
-        arr = np.load(path, mmap_mode="r")
-    except (OSError, ValueError) as e:
-        raise StoreError(path, f"unreadable cached residuals ({e}); rerun preprocess --residuals") from None
     H, W = store.sensor.H, store.sensor.W
-    if arr.ndim != 3 or arr.shape[0] < n or arr.shape[1:] != (H, W):
-        raise StoreError(path, f"cached residuals have shape {arr.shape}, expected ({n}+, {H}, {W})")
+    e = store.manifest.get("residuals")
+    stored = int(e["n"]) if isinstance(e, dict) and isinstance(e.get("n"), int) else n
+    rebuild = preprocess_command(store.root, store.manifest, extra=f" --residuals {stored}")
+    arr = mmap_npy(path, Expect("<f4", (stored, H, W)), rebuild)
+    if arr.shape[0] < n:
+        raise StoreDamagedError(path, f"holds {arr.shape[0]} residuals, {n} were asked for", rebuild)
     return np.array(arr[:n], dtype=np.float32)
 
 
@@ -79,11 +80,17 @@ def write_residuals(store: SequenceStore, n: int, *, on_scan: Callable[[], None]
     """Compute and cache ``n`` residuals per scan; resumes (scans already written with the same N, geometry and
     poses are kept), each file written atomically, the manifest marked complete last; a complete cache of more
     than ``n`` is kept as it is. Returns the reopened store."""
+    if not 1 <= n <= MAX_RESIDUALS:
+        raise StoreError(store.root, f"--residuals must be 1..{MAX_RESIDUALS}, got {n}")
+    with store_lock(store.root, "preprocess --residuals"):
+        return _write_residuals(store, n, on_scan)
+
+
+def _write_residuals(store: SequenceStore, n: int, on_scan: Callable[[], None] | None) -> SequenceStore:
+    """write_residuals under the store's writer lock."""
     from ..projection.residual import residual_stack
     from .windows import scan_inputs
 
-    if not 1 <= n <= MAX_RESIDUALS:
-        raise StoreError(store.root, f"--residuals must be 1..{MAX_RESIDUALS}, got {n}")
     folder = store.root / RESIDUALS_DIR
     entry = _entry(store, n)
     old = store.manifest.get("residuals")
@@ -94,14 +101,23 @@ def write_residuals(store: SequenceStore, n: int, *, on_scan: Callable[[], None]
         shutil.rmtree(folder, ignore_errors=True)
         update_manifest(store.root, residuals={**entry, "complete": False})
     folder.mkdir(exist_ok=True)
+    journal = DigestJournal(store.root)
+    got = read_digests(store.root)
+    records = got[0] if got else {}
+    expect = Expect("<f4", (n, store.sensor.H, store.sensor.W))
     for t, name in enumerate(store.names):
         path = folder / f"{name}.npy"
+        rel = f"{RESIDUALS_DIR}/{name}.npy"
+        if path.is_file() and problem(path.read_bytes(), expect, records.get(rel)) is not None:
+            path.unlink()  # damaged since it was written: compute it again
         if not path.is_file():
             ranges, poses = scan_inputs(store, t, n + 1)
             poses = poses.astype(np.float32).astype(np.float64)  # as the network gets them (float32 batches)
-            atomic_save_npy(path, residual_stack(ranges, poses, n, store.sensor).astype(np.float32))
+            journal.write(rel, npy_bytes(residual_stack(ranges, poses, n, store.sensor).astype(np.float32)))
         if on_scan is not None:
             on_scan()
+    got = read_digests(store.root)
+    journal.rewrite(got[0] if got else {})  # one sorted line a file: the same bytes every run
     update_manifest(store.root, residuals={**entry, "complete": True})
     return SequenceStore(store.root)
 
