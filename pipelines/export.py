@@ -31,6 +31,7 @@ from sgmos_tools.io.ros.messages import PATH, POINTCLOUD2, TF_MESSAGE, cloud_mes
 from sgmos_tools.io.ros.pointcloud2 import pack_cloud
 from sgmos_tools.mapping.cloud_io import read_cloud
 from sgmos_tools.store import SequenceStore, open_store
+from sgmos_tools.store.predictions import read_probability
 from sgmos_tools.store.scan_labels import GROUND_TRUTH, PREDICTIONS, ScanLabels, has_semantics, moving_mask
 
 from .progress import NullProgress, Progress
@@ -163,7 +164,7 @@ def export_store(
             stamp = float(times[i])
             raw = source.raw(i)
             moving = moving_mask(raw)
-            prob = np.load(source.path(i).with_name(f"{store.names[i]}.prob.npy")) if with_prob else None
+            prob = read_probability(source.path(i).with_name(f"{store.names[i]}.prob.npy")) if with_prob else None
             cols = labelled_columns(
                 store.points(i),
                 moving,

@@ -221,6 +221,8 @@ def preprocess_source(
         twist, to_end = item.twist, item.to_end
         scan, check, time_problem = item.checked or _checked(item.scan, sensor, source.path)
         if writer.is_done(scan.name, scan.points.shape[0]):  # re-checks its files; False when damaged
+            if writer.deskewed(scan.name):  # counted in the manifest as when it was written
+                deskewed.append(scan.name)
             return scan, writer.range_image(scan.name), True, check, time_problem
         points, raw = scan.points, None
         # deskew (issue 10) with the checked times only: a scan whose times were dropped stays as it is

@@ -165,6 +165,21 @@ def read_prediction(out: Path, name: str, expected: int | None = None) -> np.nda
     return np.frombuffer(data, dtype="<u4").copy()
 
 
+def read_probability(path: Path, expected: int | None = None) -> np.ndarray:
+    """The moving probabilities (float16) of one scan's ``NNNNNN.prob.npy``, checked like :func:`read_prediction`."""
+    path = Path(path)
+    out = path.parent
+    shape = None if expected is None else (expected,)
+    try:
+        data = read_checked(path, Expect("<f2", shape), records(out).get(path.name), None)
+    except StoreDamagedError as e:
+        raise StoreDamagedError(path, e.problem, segment_command(out, read_meta(out))) from None
+    from .files import npy_header
+
+    shp, dtype, offset = npy_header(data)
+    return np.frombuffer(data, dtype=dtype, offset=offset).reshape(shp).copy()
+
+
 def compact_records(out: Path) -> None:
     """Rewrite a predictions folder's digest journal one sorted line a file (the same bytes every run)."""
     got = read_digests(out)

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError, InputError, StoreError
-from ..io.kitti import read_label
 from ..labels import MOVABLE_RAW, PRED_MOVING, PRED_STATIC, is_moving_raw, semantic_of
+from .predictions import read_prediction
 from .reader import SequenceStore
 
 GROUND_TRUTH, PREDICTIONS = "ground-truth", "predictions"
@@ -58,7 +58,12 @@ class ScanLabels:
             raise InputError(self.path(missing[0]), f"label file not found{more}{hint}")
 
     def raw(self, i: int) -> np.ndarray:
-        return read_label(self.path(i), expected=self.store.num_points(i))
+        """Raw labels of scan i, read through the checked readers (a damaged file: one line with its rebuild)."""
+        if self.kind == GROUND_TRUTH and self.store.has_labels:
+            labels = self.store.labels(i)
+            assert labels is not None
+            return labels
+        return read_prediction(self.folder, self.store.names[i], expected=self.store.num_points(i))
 
 
 def moving_mask(raw: np.ndarray) -> np.ndarray:

@@ -41,9 +41,9 @@ from .reader import SequenceStore
 SCAN_KINDS = ("points", "raw_points", "labels", "point_times", "pixels", "index", "range")  # the order written
 
 
-def _write_error(root: Path, e: OSError) -> StoreError:
+def _write_error(path: Path, e: OSError) -> StoreError:
     """A failed write (disk full, file size limit, read-only) as one line naming the file."""
-    where = e.filename or root
+    where = e.filename or path
     return StoreError(where, f"cannot write ({e.strerror or e}); free space or fix permissions and run it again")
 
 
@@ -92,6 +92,7 @@ class StoreWriter:
         root = self.root
         if root.exists() and not root.is_dir():
             raise StoreError(root, "output exists and is not a folder")
+        old: dict[str, Any] = {}
         if (root / MANIFEST).exists():
             try:
                 old = read_manifest(root)
@@ -117,7 +118,10 @@ class StoreWriter:
         try:
             if self._records:
                 self._journal.rewrite(self._records)  # compacted; lines cut short by a kill dropped
-            self._write_manifest({"complete": False})
+            # a complete store resumed with the same parameters keeps its manifest until finalize: the scans it
+            # rewrites (damaged ones) get the same content, and a resume that fails (a full disk) leaves it readable
+            if not (self.resumed and old.get("complete") is True):
+                self._write_manifest({"complete": False})
         except OSError as e:
             raise _write_error(root, e) from None
 
@@ -144,16 +148,21 @@ class StoreWriter:
 
     def _put(self, rel: str, data: bytes) -> None:
         """Write ``data`` atomically to ``rel`` and record its size and digest."""
-        self._journal.write(rel, data)
+        try:
+            self._journal.write(rel, data)
+        except OSError as e:
+            raise _write_error(self.root / rel, e) from None
 
     def is_done(self, name: str, points: int | None = None) -> bool:
         """A scan is complete once its range image exists (it is written last) and, on a resumed run, its files
         are whole: each is checked against its recorded size and digest (or, without a record, its header,
         dtype and shape; the point counts when ``points`` is given). A damaged scan is noted in ``repaired``,
         marked incomplete, and False returned so that it is written again."""
-        if not (self.root / scan_file("range", name)).is_file():
-            return False
         records = self._records
+        if not (self.root / scan_file("range", name)).is_file():
+            if scan_file("range", name) in records:  # written once, gone since
+                self.repaired.append((name, scan_file("range", name), "missing"))
+            return False
         H, W = self.sensor.H, self.sensor.W
         for kind in SCAN_KINDS:
             rel = scan_file(kind, name)
@@ -190,6 +199,10 @@ class StoreWriter:
             f"({first[1]} {first[2]})"
         )
 
+    def deskewed(self, name: str) -> bool:
+        """Whether a completed scan was stored deskewed (its points as reported are kept apart in raw_points/)."""
+        return (self.root / scan_file("raw_points", name)).is_file()
+
     def range_image(self, name: str) -> np.ndarray:
         """The range image of a completed scan (for statistics on a resumed run)."""
         return np.load(self.root / "range" / f"{name}.npy")
@@ -225,11 +238,8 @@ class StoreWriter:
         files.append(("pixels", npy_bytes(np.stack([row, col]).astype(np.int16))))
         files.append(("index", npy_bytes(index.astype(np.int32))))
         files.append(("range", npy_bytes(image.astype(np.float32))))
-        try:
-            for kind, data in files:
-                self._put(scan_file(kind, name), data)
-        except OSError as e:
-            raise _write_error(self.root, e) from None
+        for kind, data in files:
+            self._put(scan_file(kind, name), data)
 
     def finalize(
         self,

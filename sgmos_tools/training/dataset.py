@@ -16,6 +16,7 @@ from torch.utils.data import Dataset
 from ..errors import ConfigError, InputError
 from ..io.kitti import read_label
 from ..labels import MOS_UNLABELED, NUM_SEMANTIC, to_mos, to_semantic20
+from ..store.predictions import read_probability
 from ..store.reader import SequenceStore
 from ..store.residuals import read_residuals
 from ..store.windows import scan_inputs
@@ -71,7 +72,7 @@ class PointLabels:
         if self.folder is not None and self.confidence is not None:
             prob_file = self.folder / f"{self.store.names[t]}.prob.npy"
             if prob_file.is_file():
-                prob = np.load(prob_file).astype(np.float32)
+                prob = read_probability(prob_file).astype(np.float32)  # checked: one line when damaged
                 if prob.shape != cls.shape:
                     raise InputError(prob_file, f"has {prob.size} values for {cls.size} points")
                 cls[np.abs(prob - 0.5) < self.confidence] = MOS_UNLABELED
