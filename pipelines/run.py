@@ -7,6 +7,7 @@ resumes every stage. The segmentation is the network when a checkpoint is given,
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -16,6 +17,8 @@ from typing import Any, TypeVar
 from sgmos_tools.errors import CheckpointError, ConfigError
 from sgmos_tools.io.kinds import guess_kind
 from sgmos_tools.store import SequenceStore, open_store
+from sgmos_tools.store.lock import store_lock
+from sgmos_tools.store.predictions import compact_records
 
 from .executor import Executor, SerialExecutor, Task, default_chunk
 from .progress import NullProgress, Progress
@@ -231,14 +234,19 @@ def run_all(
 
     # stage 2: labels, every store's tasks in one list so that the executor spreads them all
     seg_t0 = time.perf_counter()
-    plans = [
-        _segment_tasks(s, model=None if model is None else Path(model), device=device, batch=batch, force=force,
-                       geometric=geometric or {}, chunk=chunk)
-        for s in stores
-    ]  # fmt: skip
-    all_tasks = [t for _, _, tasks in plans for t in tasks]
-    counts = executor.map(all_tasks, "segment", progress)
-    seconds = executor.last_seconds
+    with contextlib.ExitStack() as held:  # one writer at a time: every store's lock while its labels are written
+        for s in stores:
+            held.enter_context(store_lock(s.root, "run (segment)"))
+        plans = [
+            _segment_tasks(s, model=None if model is None else Path(model), device=device, batch=batch,
+                           force=force, geometric=geometric or {}, chunk=chunk)
+            for s in stores
+        ]  # fmt: skip
+        all_tasks = [t for _, _, tasks in plans for t in tasks]
+        counts = executor.map(all_tasks, "segment", progress)
+        seconds = executor.last_seconds
+        for pred, _, _ in plans:
+            compact_records(pred)  # the digest journal one sorted line a file, whatever order tasks wrote in
     seg_sec = time.perf_counter() - seg_t0
 
     # stage 3: one map per store

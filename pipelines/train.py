@@ -7,6 +7,7 @@ method run first into STORE/predictions-geometric/. The same call runs on the CP
 
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -16,6 +17,8 @@ import numpy as np
 
 from sgmos_tools.errors import ConfigError, InputError
 from sgmos_tools.store import SequenceStore, open_store
+from sgmos_tools.store.lock import store_lock
+from sgmos_tools.store.predictions import compact_records
 
 from .progress import NullProgress, Progress
 
@@ -61,11 +64,15 @@ def resolve_labels(
 
         executor = executor or SerialExecutor()
         tasks = []
-        for s in stores:
-            _, mine = geometric_tasks(s, s.root / GEOMETRIC_DIR, force=False, chunk=default_chunk(executor, None),
-                                      **(geometric_params or {}))  # fmt: skip
-            tasks += mine
-        executor.map(tasks, "pseudo-labels (geometric)", progress)
+        with contextlib.ExitStack() as held:  # one writer at a time: the stores' locks while pseudo-labels are written
+            for s in stores:
+                held.enter_context(store_lock(s.root, "train (pseudo-labels)"))
+                _, mine = geometric_tasks(s, s.root / GEOMETRIC_DIR, force=False,
+                                          chunk=default_chunk(executor, None), **(geometric_params or {}))  # fmt: skip
+                tasks += mine
+            executor.map(tasks, "pseudo-labels (geometric)", progress)
+            for s in stores:
+                compact_records(s.root / GEOMETRIC_DIR)  # one sorted line a file, whatever order tasks wrote in
         return [PointLabels(s, s.root / GEOMETRIC_DIR, confidence=confidence) for s in stores]
     folder = Path(labels)
     if not folder.is_dir():
