@@ -9,6 +9,8 @@ died is simply run again (``max_retries``). One progress bar per stage on the dr
 from __future__ import annotations
 
 import os
+import signal
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -173,6 +175,8 @@ class RayExecutor(_Base):
         self.gpus_per_task = gpus_per_task
         self._started = False
         self._cluster: Any = None  # the local Ray this executor started (None: joined one)
+        # ray.init installs a SIGTERM handler (sys.exit(15)) that outlives ray.shutdown; close() puts ours back
+        self._sigterm: Any = signal.getsignal(signal.SIGTERM)
         if not ray.is_initialized():
             env = {k: v for k, v in os.environ.items() if k == FAULT_ENV}
             kwargs: dict[str, Any] = {"address": address, "include_dashboard": False, "log_to_driver": False}
@@ -228,6 +232,8 @@ class RayExecutor(_Base):
         if self._cluster is not None:
             self._cluster.shutdown()
             self._cluster = None
+        if threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGTERM) != self._sigterm:
+            signal.signal(signal.SIGTERM, signal.SIG_DFL if self._sigterm is None else self._sigterm)
 
 
 Executor = SerialExecutor | ProcessExecutor | RayExecutor

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import signal
 from pathlib import Path
 
 import pytest
@@ -62,8 +63,11 @@ def test_cli_local_ray_start_has_fixed_agent_ports_and_matches_serial(tmp_path: 
     r = runner.invoke(app, [*base, "--out", str(tmp_path / "serial")])
     assert r.exit_code == 0, r.output
     assert not ray.is_initialized()
+    sigterm = signal.getsignal(signal.SIGTERM)
     r = runner.invoke(app, [*base, "--out", str(tmp_path / "ray"), "--executor", "ray"])
     assert r.exit_code == 0, r.output
+    # ray.init's SIGTERM handler (sys.exit(15)) does not outlive the command (a late SIGTERM is not an exit status)
+    assert signal.getsignal(signal.SIGTERM) == sigterm
     assert len(started) == 1  # the CLI went through the local start, once
     assert started[0] == {n: chosen[-1][n] for n in started[0]}  # the GCS and agents run on the ports given to them
     assert not ray.is_initialized()  # the command shut its Ray down
