@@ -18,6 +18,9 @@ Layout (format version 1)::
     STORE/predictions/           written by `segment` (NNNNNN.label, 9 static / 251 moving)
     STORE/residuals/NNNNNN.npy   (N, H, W) float32 LMNet residual images, by `preprocess --residuals N`
                                  (residuals.py; the manifest's ``residuals`` entry says N and when they apply)
+    STORE/digests.jsonl          size and CRC-32 of every file as written (files.py; predictions/ has its own);
+                                 the manifest's ``digests`` entry names it. Checked by every read and by verify.py
+    STORE/writer.lock            the writer lock (lock.py): flock-ed by the one process writing the store
 
 Per-scan .npy files are written atomically and memory-map on read, which gives training random access to any
 scan at no parsing cost, lets a resumed run see exactly which scans are complete (the range image is written last),
