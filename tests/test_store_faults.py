@@ -376,3 +376,39 @@ def test_two_writers_started_at_once(clean: dict[str, Path], tmp_path: Path) -> 
             assert "is being written by process" in r.err, r.err
     assert verify_store(out).ok
     assert run("verify", out).rc == 0
+
+
+def test_a_journal_line_cut_short_by_a_kill_costs_only_its_own_record(tmp_path: Path) -> None:
+    from sgmos_tools.store.files import DIGEST_FILE, DigestJournal, read_digests
+
+    j = DigestJournal(tmp_path)
+    j.record("a.npy", b"aaaa")
+    with (tmp_path / DIGEST_FILE).open("a") as f:
+        f.write('{"f":"b.npy","si')  # a kill in the middle of an append
+    j.record("c.npy", b"cc")
+    got = read_digests(tmp_path)
+    assert got is not None
+    records, bad = got
+    assert set(records) == {"a.npy", "c.npy"} and records["c.npy"][0] == 2 and bad == 1
+
+
+def test_a_store_written_before_digests_opens_verifies_and_gets_them_on_resume(
+    clean: dict[str, Path], tmp_path: Path
+) -> None:
+    """No digests.jsonl and no manifest entry (as stores written before): verify checks shapes and says so, finds
+    structural damage, and a resumed preprocess records the digests again."""
+    store = copy(clean, "m", tmp_path)
+    (store / "digests.jsonl").unlink()
+    m = json.loads((store / "manifest.json").read_text())
+    del m["digests"]
+    (store / "manifest.json").write_text(json.dumps(m))
+    r = run("verify", store)
+    assert r.rc == 0 and "digests were not recorded" in r.err, r.err
+    assert open_store(store).range_image(1).shape[0] == 5
+    damage(store / "index/000004.npy", "truncated")
+    r = run("verify", store)
+    assert r.rc == 2 and r.out.count("\n") == 1 and "index/000004.npy" in r.out, r.out
+    assert run(*preprocess_args(clean, "m", store)).rc == 0
+    report = verify_store(store)
+    assert report.ok and report.digests
+    assert digests(store)["index/000004.npy"] == digests(clean["m"])["index/000004.npy"]

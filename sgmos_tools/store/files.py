@@ -3,7 +3,8 @@
 Every file the store writer (and the predictions writer) writes is recorded, as it is written, in an append-only
 ``digests.jsonl`` in its folder: one JSON line ``{"f": relative path, "size": bytes, "digest": "crc32:..."}`` per
 write, the last line of a path winning. Appending a line per file costs one small write and keeps the record right
-across kill -9 and across processes (each line is one O_APPEND write); a line cut short by a kill is skipped.
+across kill -9 and across processes (each line is one O_APPEND write); a line cut short by a kill is skipped, and
+the writer and `segment` compact the journal (one sorted line a file) when they finish.
 CRC-32 is enough to catch an interrupted copy, a flipped block or a foreign file, and is cheap enough to compute
 on every write and check on every read (zlib's releases the GIL, so worker threads hash in parallel).
 
@@ -55,8 +56,9 @@ class DigestJournal:
         self._lock = threading.Lock()
 
     def record(self, rel: str, data: bytes | memoryview) -> None:
-        """Append the record of ``rel`` (relative to the folder) holding ``data``."""
-        line = json.dumps({"f": rel, "size": len(data), "digest": digest(data)}, separators=(",", ":")) + "\n"
+        """Append the record of ``rel`` (relative to the folder) holding ``data``; the line starts with a newline
+        too, so that a line a kill cut short never swallows the next record."""
+        line = "\n" + json.dumps({"f": rel, "size": len(data), "digest": digest(data)}, separators=(",", ":")) + "\n"
         with self._lock:
             fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
             try:
@@ -94,6 +96,8 @@ def read_digests(folder: str | Path) -> tuple[dict[str, Record], int] | None:
     records: dict[str, Record] = {}
     bad = 0
     for line in raw.splitlines():
+        if not line.strip():
+            continue
         try:
             e = json.loads(line)
             f, size, dig = e["f"], e["size"], e["digest"]
