@@ -14,8 +14,8 @@ from typing import Any
 
 from sgmos_tools.errors import InputError
 from sgmos_tools.evaluation.mos import ConfusionMOS
-from sgmos_tools.io.kitti import read_label
 from sgmos_tools.store import MANIFEST, SequenceStore
+from sgmos_tools.store.predictions import read_label_file
 
 from .progress import NullProgress, Progress
 
@@ -137,8 +137,8 @@ def evaluate_predictions(
             conf = ConfusionMOS()
             for name, gt_file in g.files.items():
                 expected = g.points.get(name, p.points.get(name))
-                gt_raw = read_label(gt_file, expected=expected)
-                pred_raw = read_label(p.files[name], expected=gt_raw.size)
+                gt_raw = read_label_file(gt_file, expected=expected)  # checked against its recorded digest
+                pred_raw = read_label_file(p.files[name], expected=gt_raw.size)
                 conf.add(pred_raw, gt_raw)
                 bar.advance()
             result.sequences[g.name] = conf

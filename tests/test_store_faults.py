@@ -412,3 +412,16 @@ def test_a_store_written_before_digests_opens_verifies_and_gets_them_on_resume(
     report = verify_store(store)
     assert report.ok and report.digests
     assert digests(store)["index/000004.npy"] == digests(clean["m"])["index/000004.npy"]
+
+
+def test_evaluate_and_build_map_refuse_a_garbled_prediction(clean: dict[str, Path], tmp_path: Path) -> None:
+    """A prediction of the right size with flipped bytes: no silent wrong IoU or map, one line naming it."""
+    store = copy(clean, "m", tmp_path)
+    damage(store / "predictions/000003.label", "garbled")
+    before = digests(store)
+    pred = store / "predictions"
+    r = run("evaluate", pred, "--gt", pred)
+    assert one_line_error(r, "000003.label", "digest mismatch"), r.err
+    r = run("build-map", store, "--out", tmp_path / "map.ply", "--drop-moving")
+    assert one_line_error(r, "000003.label", "digest mismatch"), r.err
+    assert digests(store) == before and not (tmp_path / "map.ply").exists()

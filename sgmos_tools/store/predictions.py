@@ -19,7 +19,18 @@ import numpy as np
 from ..errors import StoreDamagedError, StoreError
 from ..io.atomic import atomic_write_text, discard_partial
 from ..labels import MOS_MOVING, PRED_MOVING, PRED_STATIC
-from .files import DIGEST_FILE, DigestJournal, Expect, Record, npy_bytes, problem, read_checked, read_digests
+from .files import (
+    DIGEST_FILE,
+    DigestJournal,
+    Expect,
+    Record,
+    npy_bytes,
+    preprocess_command,
+    problem,
+    read_checked,
+    read_digests,
+)
+from .manifest import read_manifest
 from .reader import SequenceStore
 
 META = "meta.json"
@@ -178,6 +189,26 @@ def read_probability(path: Path, expected: int | None = None) -> np.ndarray:
 
     shp, dtype, offset = npy_header(data)
     return np.frombuffer(data, dtype=dtype, offset=offset).reshape(shp).copy()
+
+
+def read_label_file(path: Path, expected: int | None = None) -> np.ndarray:
+    """Raw labels of any ``.label`` file (a predictions folder's, a store's ground truth, a user's folder), checked
+    against ``expected`` points and the digest recorded for it (its folder's journal, or the store's for labels/)."""
+    path = Path(path)
+    rec = records(path.parent).get(path.name)
+    rebuild = None
+    if path.parent.name == "labels" and (path.parent.parent / "manifest.json").is_file():
+        root = path.parent.parent
+        rec = rec or records(root).get(f"labels/{path.name}")
+        try:
+            manifest: dict[str, Any] | None = read_manifest(root)
+        except StoreError:
+            manifest = None
+        rebuild = preprocess_command(root, manifest)
+    elif (path.parent / META).is_file():
+        rebuild = segment_command(path.parent, read_meta(path.parent))
+    data = read_checked(path, Expect("<u4", count=expected, npy=False, what="labels"), rec, rebuild)
+    return np.frombuffer(data, dtype="<u4").copy()
 
 
 def compact_records(out: Path) -> None:
