@@ -425,3 +425,12 @@ def test_evaluate_and_build_map_refuse_a_garbled_prediction(clean: dict[str, Pat
     r = run("build-map", store, "--out", tmp_path / "map.ply", "--drop-moving")
     assert one_line_error(r, "000003.label", "digest mismatch"), r.err
     assert digests(store) == before and not (tmp_path / "map.ply").exists()
+
+
+def test_segment_refuses_a_garbled_range_image_it_only_maps(clean: dict[str, Path], tmp_path: Path) -> None:
+    """The geometric method memory-maps its neighbours' range images: a garbled one (right size) is still caught
+    (its digest is checked the first time it is mapped), not turned into wrong labels of the scans around it."""
+    store = copy(clean, "m", tmp_path)
+    damage(store / "range/000002.npy", "garbled")
+    r = run("segment", store, "--method", "geometric", "--out", tmp_path / "pred")
+    assert one_line_error(r, "range/000002.npy", "digest mismatch"), r.err

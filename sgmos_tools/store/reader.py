@@ -41,6 +41,7 @@ class SequenceStore:
         self._points_dir = Path(ref) if ref else self.root / "points"
         self._poses: np.ndarray | None = None
         self._records: dict[str, Record] | None = None
+        self._mapped_ok: set[str] = set()  # files whose digest a memory map was checked against once
 
     @property
     def rebuild(self) -> str:
@@ -112,11 +113,15 @@ class SequenceStore:
         return self.root / sub / f"{self.names[i]}{ext}"
 
     def range_image(self, i: int, *, mmap: bool = False) -> np.ndarray:
-        """(5, H, W) float32 range, x, y, z, intensity (range -1 where empty); ``mmap`` checks the header and size
-        only (the digest would read the whole file)."""
+        """(5, H, W) float32 range, x, y, z, intensity (range -1 where empty); ``mmap``: a read-only memory map,
+        its file's digest checked the first time this store maps it (once per file, not on every map)."""
         if mmap:
-            path, _ = self._scan_path("range", i)
-            return mmap_npy(path, scan_expect("range", self.sensor.H, self.sensor.W, 0), self.rebuild)
+            path, rel = self._scan_path("range", i)
+            expect = scan_expect("range", self.sensor.H, self.sensor.W, 0)
+            if rel not in self._mapped_ok and rel in self.records:
+                read_checked(path, expect, self.records[rel], self.rebuild)
+                self._mapped_ok.add(rel)
+            return mmap_npy(path, expect, self.rebuild)
         return self._load("range", i)
 
     def index_map(self, i: int) -> np.ndarray:
