@@ -77,12 +77,19 @@ class StoreWriter:
         self._records: dict[str, Record] = {}  # as recorded before this run: what is_done checks scans against
         if self.root.exists() and not self.root.is_dir():
             raise StoreError(self.root, "output exists and is not a folder")
+        if not force and self._foreign():  # refused before the lock file is put into someone's folder
+            raise StoreError(self.root, "output folder is not empty and holds no store; use --force or another --out")
         self._lock = acquire(self.root, "preprocess")
         try:
             self._prepare(force)
         except BaseException:
             self._lock.release()
             raise
+
+    def _foreign(self) -> bool:
+        """Whether ``root`` is a folder holding files but no store."""
+        root = self.root
+        return root.is_dir() and not (root / MANIFEST).exists() and any(p.name != LOCK_FILE for p in root.iterdir())
 
     def close(self) -> None:
         """Let the store's writer lock go (finalize does; call it when giving up on a store before that)."""
@@ -107,7 +114,7 @@ class StoreWriter:
             else:
                 self.resumed = True
                 self._carry = {k: old[k] for k in ("residuals",) if k in old}
-        elif root.is_dir() and any(p.name != LOCK_FILE for p in root.iterdir()) and not force:
+        elif self._foreign() and not force:
             raise StoreError(root, "output folder is not empty and holds no store; use --force or another --out")
         elif force and root.is_dir():
             self._wipe()
@@ -181,8 +188,11 @@ class StoreWriter:
                 elif n < 0:
                     expect = dataclasses.replace(expect, count=None)
                 why = problem(data, expect, records.get(rel))
-                if why is None and rel not in records:
-                    self._journal.record(rel, data)  # written before digests were recorded (or just before a kill)
+                if why is None and rel not in records:  # written before digests were recorded (or just before a kill)
+                    try:
+                        self._journal.record(rel, data)
+                    except OSError as e:
+                        raise _write_error(self._journal.path, e) from None
             if why is not None:
                 self.repaired.append((name, rel, why))
                 (self.root / scan_file("range", name)).unlink(missing_ok=True)
