@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import signal
 from pathlib import Path
 
 import pytest
@@ -119,6 +120,7 @@ def local_ray(tmp_path: Path):
     finally:
         ray.shutdown()
         cluster.shutdown()
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)  # ray.init's handler (sys.exit(15)) outlives the shutdown
         os.environ.pop(FAULT_ENV, None)
 
 
@@ -142,6 +144,7 @@ def test_two_node_cluster_matches_serial_after_a_killed_worker(dataset, serial, 
     finally:
         ray.shutdown()
         cluster.shutdown()
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)  # ray.init's handler (sys.exit(15)) outlives the shutdown
         os.environ.pop(FAULT_ENV, None)
 
 
