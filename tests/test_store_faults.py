@@ -217,6 +217,9 @@ def test_readers_turn_damage_into_one_line(
                     "point_times": s.point_times,
                     "labels": s.labels,
                 }[kind](i)
+        if kind not in ("predictions", "raw_points", "point_times"):
+            with pytest.raises(StoreDamagedError, match=Path(rel).name):
+                open_store(store)[i]  # the whole scan at once
     if reader is None:
         return
     how = HOWS[[k[1] for k in KINDS if k[2] is not None].index(rel) % len(HOWS)]  # each way in turn

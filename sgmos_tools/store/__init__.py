@@ -30,7 +30,7 @@ and keeps the format readable with nothing but numpy.
 from __future__ import annotations
 
 from .manifest import MANIFEST, STORE_FORMAT, STORE_VERSION, params_digest, read_manifest, scan_name, update_manifest
-from .reader import SequenceStore, open_store
+from .reader import SequenceStore, StoreScan, open_store
 from .writer import ScanRecord, StoreWriter
 
 __all__ = [
@@ -39,6 +39,7 @@ __all__ = [
     "STORE_VERSION",
     "ScanRecord",
     "SequenceStore",
+    "StoreScan",
     "StoreWriter",
     "open_store",
     "params_digest",

@@ -7,6 +7,7 @@ becomes a :class:`StoreDamagedError` naming the file, the problem and the comman
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +18,21 @@ from ..sensors.model import Sensor
 from .files import Expect, Record, load_npy, mmap_npy, preprocess_command, read_checked, read_digests, scan_expect
 from .files import scan_file as _scan_file
 from .manifest import MANIFEST, manifest_problems, read_manifest
+
+
+@dataclass(frozen=True)
+class StoreScan:
+    """Everything a store holds of one scan (``store[i]``), read and checked at once."""
+
+    name: str
+    points: np.ndarray  # (N, 4) float32
+    range_image: np.ndarray  # (5, H, W) float32
+    index: np.ndarray  # (H, W) int32
+    row: np.ndarray  # (N,) int32, -1 for points off the image
+    col: np.ndarray
+    labels: np.ndarray | None  # (N,) uint32 ground truth, None without
+    pose: np.ndarray  # (4, 4) float64
+    time: float
 
 
 class SequenceStore:
@@ -72,6 +88,24 @@ class SequenceStore:
 
     def __len__(self) -> int:
         return len(self.names)
+
+    def __getitem__(self, i: int) -> StoreScan:
+        """Scan ``i`` whole (:class:`StoreScan`); a damaged or missing file raises StoreDamagedError."""
+        if not -len(self) <= i < len(self):
+            raise IndexError(f"scan {i} of a store of {len(self)}")
+        i %= len(self)
+        row, col = self.pixels(i)
+        return StoreScan(
+            self.names[i],
+            self.points(i),
+            self.range_image(i),
+            self.index_map(i),
+            row,
+            col,
+            self.labels(i),
+            self.pose(i),
+            float(self.times[i]),
+        )
 
     def __repr__(self) -> str:
         return f"SequenceStore({str(self.root)!r}, scans={len(self)}, sensor={self.sensor.name!r})"
