@@ -13,7 +13,7 @@ import numpy as np
 from sgmos_tools.errors import CheckpointError, ConfigError
 from sgmos_tools.labels import MOS_MOVING, PRED_MOVING
 from sgmos_tools.store import SequenceStore, open_store
-from sgmos_tools.store.lock import store_lock
+from sgmos_tools.store.lock import store_lock, writes_into
 from sgmos_tools.store.predictions import (
     compact_records,
     discard_partial_predictions,
@@ -162,7 +162,7 @@ def segment_store(
     t0 = time.perf_counter()
     if not isinstance(store, SequenceStore):
         store = open_store(store)
-    with store_lock(store.root, "segment"):  # one writer at a time (readers are never blocked)
+    with store_lock(writes_into(store.root, out_dir), "segment"):  # one writer at a time (readers are never blocked)
         out, done, tasks = network_tasks(store, out_dir, model_path=model_path, device=device, batch=batch,
                                          workers=workers, force=force, save_prob=save_prob,
                                          chunk=default_chunk(executor, chunk))  # fmt: skip

@@ -18,7 +18,7 @@ import numpy as np
 from sgmos_tools.detect import GeometricDetector, GeometricParams
 from sgmos_tools.labels import PRED_MOVING
 from sgmos_tools.store import SequenceStore, open_store
-from sgmos_tools.store.lock import store_lock
+from sgmos_tools.store.lock import store_lock, writes_into
 from sgmos_tools.store.predictions import (
     compact_records,
     discard_partial_predictions,
@@ -169,7 +169,7 @@ def segment_geometric(
     t0 = time.perf_counter()
     if not isinstance(store, SequenceStore):
         store = open_store(store)
-    with store_lock(store.root, "segment"):  # one writer at a time (readers are never blocked)
+    with store_lock(writes_into(store.root, out_dir), "segment"):  # one writer at a time (readers are never blocked)
         out, tasks = geometric_tasks(store, out_dir, force=force, chunk=default_chunk(executor, chunk), **params)
         counts = executor.map(tasks, "segment (geometric)", progress)
         compact_records(out)

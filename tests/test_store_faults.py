@@ -304,6 +304,11 @@ def test_read_only_store(clean: dict[str, Path], tmp_path: Path) -> None:
         assert one_line_error(r, "read-only"), r.err
         r = run("segment", store, "--method", "geometric", read_only=True)
         assert one_line_error(r, "read-only"), r.err
+        # a read-only shared store segmented into a folder of one's own: works, the damaged scan named
+        (tmp_path / "mine").mkdir()
+        (tmp_path / "mine").chmod(0o777)
+        r = run("segment", store, "--method", "geometric", "--out", tmp_path / "mine" / "pred", read_only=True)
+        assert one_line_error(r, "range/000001.npy"), r.err
         assert digests(store) == before
     finally:
         for p in [store, *store.rglob("*")]:

@@ -127,6 +127,16 @@ def store_lock(root: str | Path, what: str, *, wait: float = 0.0) -> Iterator[St
         lock.release()
 
 
+def writes_into(store_root: str | Path, out: str | Path | None) -> Path:
+    """The folder whose lock a writer of ``out`` (None: the store's own predictions/) takes: the store's when
+    ``out`` lies inside it, else ``out`` itself (a read-only shared store can still be segmented elsewhere)."""
+    root = Path(store_root)
+    if out is None:
+        return root
+    out = Path(out)
+    return root if out.resolve().is_relative_to(root.resolve()) else out
+
+
 def holder(root: str | Path) -> int | None:
     """The pid of the process writing store ``root`` now, or None when no process holds its lock."""
     path = Path(root) / LOCK_FILE
