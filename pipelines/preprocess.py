@@ -159,10 +159,11 @@ def _odometries(
     return odom, KissOdometry(sensor, kitti_correction=False) if both else None
 
 
-def resume_skip(writer: StoreWriter, name: str) -> bool:
-    """The resume decision, made here only: True when an earlier run of this store finished scan ``name``, which is
-    then skipped (its range image read back for the statistics) instead of projected and written again."""
-    return writer.is_done(name)
+def resume_skip(writer: StoreWriter, name: str, points: int) -> bool:
+    """The resume decision, made here only: True when an earlier run of this store finished scan ``name`` (of
+    ``points`` points) and its files pass the writer's checks (sizes and recorded digests), so it is skipped (its
+    range image read back for the statistics); a damaged scan is projected and written again."""
+    return writer.is_done(name, points)
 
 
 class _Stored(NamedTuple):
@@ -182,8 +183,9 @@ def _store_one(item: Planned, *, writer: StoreWriter, sensor: Sensor, path: Path
     Runs on a worker thread; everything the sequence gathers is returned, not shared."""
     checked = item.checked or checked_scan(item.scan, sensor, path)
     name = checked.scan.name
-    if resume_skip(writer, name):
-        return _Stored(checked, writer.range_image(name), True, False, False)
+    if resume_skip(writer, name, checked.scan.points.shape[0]):
+        # a skipped deskewed scan counts in the manifest as when it was written
+        return _Stored(checked, writer.range_image(name), True, writer.deskewed(name), False)
     written = write_scan(checked, writer, sensor, twist=item.twist, to_end=item.to_end)
     return _Stored(checked, written.image, False, written.deskewed, written.ring_ignored)
 
@@ -244,11 +246,14 @@ def _store_scans(
     return tally
 
 
-def _warnings(source: ScanSource, tally: _Tally, sensor: Sensor) -> list[str]:
+def _warnings(source: ScanSource, tally: _Tally, sensor: Sensor, writer: StoreWriter) -> list[str]:
     """The job's warnings: the source's own (log damage, duplicates, missing fields), one summary each for
-    degenerate scans and point times, ill-fitting ring fields, and the source's doubts about ``sensor``."""
+    degenerate scans and point times, the damaged scans of a resumed store that were written again, ill-fitting
+    ring fields, and the source's doubts about ``sensor``."""
     warnings: list[str] = list(getattr(source, "warnings", []))
     warnings.extend(tally.checks.warnings())
+    if (repaired := writer.repair_note()) is not None:
+        warnings.append(repaired)
     if tally.ring_misfits:
         warnings.append(
             f"{source.path.name}: the ring field of {len(tally.ring_misfits)} scans (first {min(tally.ring_misfits)}) "
@@ -363,7 +368,7 @@ def preprocess_source(
     )
     if not tally.records:
         raise InputError(source.path, "holds no scans")
-    warnings = _warnings(source, tally, sensor)
+    warnings = _warnings(source, tally, sensor, writer)
     final_poses = _final_poses(chosen, odom)
     drift_report = _drift_report(chosen, odom, odom_plain, report_drift=report_drift, kitti_correction=kitti_correction)
     extra: dict[str, Any] = {"drift": drift_report} if drift_report else {}

@@ -128,7 +128,7 @@ def test_resume_skips_exactly_what_resume_skip_says(kitti_seq, tmp_path, monkeyp
     damaged.write_bytes(b"damaged")
     asked: list[str] = []
 
-    def all_but_the_damaged(writer, name):
+    def all_but_the_damaged(writer, name, points):
         asked.append(name)
         return name != names[2]
 

@@ -18,6 +18,9 @@ Layout (format version 1)::
     STORE/predictions/           written by `segment` (NNNNNN.label, 9 static / 251 moving)
     STORE/residuals/NNNNNN.npy   (N, H, W) float32 LMNet residual images, by `preprocess --residuals N`
                                  (residuals.py; the manifest's ``residuals`` entry says N and when they apply)
+    STORE/digests.jsonl          size and CRC-32 of every file as written (files.py; predictions/ has its own);
+                                 the manifest's ``digests`` entry names it. Checked by every read and by verify.py
+    STORE/writer.lock            the writer lock (lock.py): flock-ed by the one process writing the store
 
 Per-scan .npy files are written atomically and memory-map on read, which gives training random access to any
 scan at no parsing cost, lets a resumed run see exactly which scans are complete (the range image is written last),
@@ -27,7 +30,7 @@ and keeps the format readable with nothing but numpy.
 from __future__ import annotations
 
 from .manifest import MANIFEST, STORE_FORMAT, STORE_VERSION, params_digest, read_manifest, scan_name, update_manifest
-from .reader import SequenceStore, open_store
+from .reader import SequenceStore, StoreScan, open_store
 from .writer import ScanRecord, StoreWriter
 
 __all__ = [
@@ -36,6 +39,7 @@ __all__ = [
     "STORE_VERSION",
     "ScanRecord",
     "SequenceStore",
+    "StoreScan",
     "StoreWriter",
     "open_store",
     "params_digest",
