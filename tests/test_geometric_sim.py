@@ -194,6 +194,10 @@ def test_corrupt_pixels_file_is_refused_in_one_line(sim_store, tmp_path):
     rc = np.load(path)
     rc[1, rc[0] >= 0] += store.sensor.W  # every column off the image
     np.save(path, rc)
+    with pytest.raises(StoreError, match="digest mismatch"):  # the recorded digest catches it first
+        store.pixels(3)
+    (root / "digests.jsonl").unlink()  # a store written before digests were recorded: the bounds check alone
+    store = open_store(root)
     with pytest.raises(StoreError, match="outside the"):
         store.pixels(3)
     np.save(path, rc[:, :-5])  # truncated
