@@ -17,7 +17,6 @@ from .common import (
     QuietOpt,
     RayAddressOpt,
     StoreArg,
-    ThreadsOpt,
     guarded,
     open_executor,
     stderr_console,
@@ -41,7 +40,16 @@ def segment(
         ),
     ] = None,
     device: DeviceOpt = "auto",
-    threads: ThreadsOpt = 1,
+    threads: Annotated[
+        int,
+        typer.Option(
+            "--threads",
+            help=(
+                "CPU threads: torch's for the network, DUFOMap's for --method dufomap (0: one per core). One thread "
+                "gives DUFOMap reproducible labels; several do not (its threaded integration)."
+            ),
+        ),
+    ] = 1,
     batch: Annotated[int, typer.Option(help="Scans per network batch.")] = 4,
     workers: Annotated[int, typer.Option(help="DataLoader workers reading range images ahead.")] = 0,
     out: Annotated[
@@ -87,6 +95,7 @@ def segment(
             progress=RichProgress(console, disable=quiet),
             executor=ex,
             chunk=chunk,
+            threads=threads,
         )
     if r.repaired:
         stderr_console().print(

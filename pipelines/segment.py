@@ -193,9 +193,11 @@ def segment(
     progress: Progress | None = None,
     executor: Executor | None = None,
     chunk: int | None = None,
+    threads: int = 0,
 ) -> SegmentResult:
     """Every method behind one call: network when a checkpoint is given (or asked for), else geometric (or
-    dufomap when asked for)."""
+    dufomap when asked for). ``threads`` is DUFOMap's (0: every core; the network's torch threads are set by the
+    caller, the geometric method runs a lane per core)."""
     method = method or (METHOD_NETWORK if model_path is not None else METHOD_GEOMETRIC)
     if method == METHOD_NETWORK:
         if model_path is None:
@@ -220,7 +222,7 @@ def segment(
     if method == METHOD_DUFOMAP:
         from .segment_dufomap import segment_dufomap  # the optional peer: imported only when used
 
-        return segment_dufomap(store, out_dir, force=force, progress=progress, executor=executor)
+        return segment_dufomap(store, out_dir, force=force, progress=progress, executor=executor, threads=threads)
     from .segment_geometric import segment_geometric  # numba-heavy: imported only when used
 
     return segment_geometric(store, out_dir, force=force, progress=progress, executor=executor, chunk=chunk)

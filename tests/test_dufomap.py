@@ -70,7 +70,8 @@ def _predictions(out: Path, store: SequenceStore) -> list[np.ndarray]:
 
 @needs_dufomap
 def test_cli_labels_equal_the_package_called_directly(store: SequenceStore) -> None:
-    res = runner.invoke(app, ["segment", str(store.root), "--method", "dufomap", "--quiet"])
+    # one thread on both sides: DUFOMap's threaded integration is not reproducible bit for bit (see below)
+    res = runner.invoke(app, ["segment", str(store.root), "--method", "dufomap", "--threads", "1", "--quiet"])
     assert res.exit_code == 0, res.output
     assert f"segment: {FRAMES} scans (0 already done)" in res.output
     ours = _predictions(store.predictions_dir, store)
@@ -127,9 +128,15 @@ def test_resume_threads_and_refusals(store: SequenceStore, tmp_path: Path) -> No
     assert (first.scans, first.skipped) == (FRAMES, 0)
     labels = _predictions(out, store)
     (out / f"{store.names[4]}.label").unlink()
-    again = segment_dufomap(store, out, threads=2)  # the thread count does not change DUFOMap's answer
+    again = segment_dufomap(store, out, threads=1)
     assert again.skipped == FRAMES - 1 and again.moving_points == first.moving_points
     np.testing.assert_array_equal(_predictions(out, store)[4], labels[4])
+    # two threads: the same answer up to DUFOMap's threaded integration, which is not reproducible bit for bit
+    # (measured on a loaded 2-core machine: 8 of 31,791 points of one scan of this store flipped, 0.025 %)
+    two = segment_dufomap(store, tmp_path / "two", threads=2)
+    assert two.scans == FRAMES
+    agree = np.mean(np.concatenate(_predictions(tmp_path / "two", store)) == np.concatenate(labels))
+    assert agree >= 0.999, agree
     assert segment_dufomap(store, out).skipped == FRAMES  # nothing left: no integration at all
     with pytest.raises(StoreError, match="other settings"):
         segment_dufomap(store, out, d_s=0.3)
