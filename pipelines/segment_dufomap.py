@@ -19,11 +19,14 @@ import numpy as np
 from sgmos_tools.labels import MOS_MOVING, MOS_STATIC, PRED_MOVING
 from sgmos_tools.peers.dufomap import DufomapLabeller, DufomapParams, dufomap_version, load_dufomap
 from sgmos_tools.store import SequenceStore, open_store
+from sgmos_tools.store.lock import store_lock, writes_into
 from sgmos_tools.store.predictions import (
+    compact_records,
     discard_partial_predictions,
     is_predicted,
     prepare_predictions_dir,
     read_prediction,
+    take_repairs,
     write_prediction,
 )
 
@@ -120,6 +123,8 @@ def segment_dufomap(
     t0 = time.perf_counter()
     if not isinstance(store, SequenceStore):
         store = open_store(store)
-    out, tasks = dufomap_tasks(store, out_dir, force=force, threads=threads, **params)
-    ((moving, total, skipped),) = executor.map(tasks, "segment (dufomap)", progress)
-    return SegmentResult(len(store), moving, total, skipped, time.perf_counter() - t0, out)
+    with store_lock(writes_into(store.root, out_dir), "segment"):  # one writer at a time (readers are never blocked)
+        out, tasks = dufomap_tasks(store, out_dir, force=force, threads=threads, **params)
+        ((moving, total, skipped),) = executor.map(tasks, "segment (dufomap)", progress)
+        compact_records(out)  # the digest journal one sorted line a file, as the other methods leave it
+    return SegmentResult(len(store), moving, total, skipped, time.perf_counter() - t0, out, take_repairs(out))

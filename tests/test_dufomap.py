@@ -175,3 +175,25 @@ def test_without_the_extra_one_line_names_the_install(store: SequenceStore, tmp_
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and 'pip install "sgmos-tools[peers]"' in lines[0], r.stderr
     assert not out.exists()
+
+
+@needs_dufomap
+def test_a_second_writer_is_refused_while_one_holds_the_store(store: SequenceStore, tmp_path: Path) -> None:
+    """DUFOMap's segment takes the store's writer lock like the other methods: while another process holds the
+    predictions folder, it refuses at once naming that process, and writes nothing; once the holder dies, it runs."""
+    from sgmos_tools.errors import StoreLockedError
+    from sgmos_tools.pipelines.segment_dufomap import segment_dufomap
+
+    out = tmp_path / "held"
+    code = "import sys, time; from sgmos_tools.store.lock import acquire; acquire(sys.argv[1], 'holder'); "
+    code += "print('held', flush=True); time.sleep(120)"
+    holder = subprocess.Popen([sys.executable, "-c", code, str(out)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout is not None and holder.stdout.readline().strip() == "held"
+        with pytest.raises(StoreLockedError, match=f"process {holder.pid} \\(holder\\)"):
+            segment_dufomap(store, out, threads=1)
+        assert not list(out.glob("*.label"))
+    finally:
+        holder.kill()
+        holder.wait()
+    assert segment_dufomap(store, out, threads=1).scans == FRAMES  # the kernel dropped the dead holder's lock
