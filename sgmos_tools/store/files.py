@@ -79,6 +79,12 @@ class DigestJournal:
         )
         atomic_write_text(self.path, text)
 
+    def compact(self) -> None:
+        """Rewrite the journal one sorted line a file (the same bytes every run); nothing when it holds no record."""
+        got = read_digests(self.folder)
+        if got and got[0]:
+            self.rewrite(got[0])
+
     def clear(self) -> None:
         self.path.unlink(missing_ok=True)
 

@@ -24,6 +24,7 @@ from .files import (
     DigestJournal,
     Expect,
     Record,
+    load_npy,
     npy_bytes,
     preprocess_command,
     problem,
@@ -45,7 +46,8 @@ def segment_command(out: Path, meta: dict[str, Any] | None = None) -> str:
     in_store = out.name == "predictions" and (out.parent / "manifest.json").is_file()
     store = out.parent if in_store else "STORE"
     method = (meta or {}).get("method") if isinstance(meta, dict) else None
-    how = " --method geometric" if method == "geometric" else " --model CKPT" if method else ""
+    # the network's predictions need its checkpoint; the model-free methods are named
+    how = " --model CKPT" if method == "network" else f" --method {method}" if isinstance(method, str) else ""
     where = "" if in_store else f" --out {out}"
     return f"`sgmos-tools segment {store}{how}{where}` (with the options it was made with)"
 
@@ -182,13 +184,9 @@ def read_probability(path: Path, expected: int | None = None) -> np.ndarray:
     out = path.parent
     shape = None if expected is None else (expected,)
     try:
-        data = read_checked(path, Expect("<f2", shape), records(out).get(path.name), None)
+        return load_npy(path, Expect("<f2", shape), records(out).get(path.name), None)
     except StoreDamagedError as e:
         raise StoreDamagedError(path, e.problem, segment_command(out, read_meta(out))) from None
-    from .files import npy_header
-
-    shp, dtype, offset = npy_header(data)
-    return np.frombuffer(data, dtype=dtype, offset=offset).reshape(shp).copy()
 
 
 def read_label_file(path: Path, expected: int | None = None) -> np.ndarray:
@@ -213,9 +211,7 @@ def read_label_file(path: Path, expected: int | None = None) -> np.ndarray:
 
 def compact_records(out: Path) -> None:
     """Rewrite a predictions folder's digest journal one sorted line a file (the same bytes every run)."""
-    got = read_digests(out)
-    if got and got[0]:
-        DigestJournal(out).rewrite(got[0])
+    DigestJournal(out).compact()
 
 
 def read_meta(out: Path) -> dict[str, Any] | None:

@@ -116,8 +116,7 @@ def _write_residuals(store: SequenceStore, n: int, on_scan: Callable[[], None] |
             journal.write(rel, npy_bytes(residual_stack(ranges, poses, n, store.sensor).astype(np.float32)))
         if on_scan is not None:
             on_scan()
-    got = read_digests(store.root)
-    journal.rewrite(got[0] if got else {})  # one sorted line a file: the same bytes every run
+    journal.compact()
     update_manifest(store.root, residuals={**entry, "complete": True})
     return SequenceStore(store.root)
 

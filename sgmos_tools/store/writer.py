@@ -97,8 +97,6 @@ class StoreWriter:
 
     def _prepare(self, force: bool) -> None:
         root = self.root
-        if root.exists() and not root.is_dir():
-            raise StoreError(root, "output exists and is not a folder")
         old: dict[str, Any] = {}
         if (root / MANIFEST).exists():
             try:
@@ -114,8 +112,6 @@ class StoreWriter:
             else:
                 self.resumed = True
                 self._carry = {k: old[k] for k in ("residuals",) if k in old}
-        elif self._foreign() and not force:
-            raise StoreError(root, "output folder is not empty and holds no store; use --force or another --out")
         elif force and root.is_dir():
             self._wipe()
         root.mkdir(parents=True, exist_ok=True)
@@ -274,8 +270,7 @@ class StoreWriter:
             for f in ("poses.txt", "poses.tum"):
                 self._journal.record(f, (self.root / f).read_bytes())
             self._put("times.npy", npy_bytes(np.asarray(times, dtype=np.float64)))
-            got = read_digests(self.root)
-            self._journal.rewrite(got[0] if got else {})  # one line a file, sorted: the same bytes every run
+            self._journal.compact()
             self._finish_manifest(scans, poses_source, has_labels, has_point_times, stats, extra)
         except OSError as e:
             raise _write_error(self.root, e) from None
