@@ -11,15 +11,15 @@ from typing import Any
 import numpy as np
 
 from sgmos_tools.errors import CheckpointError, ConfigError
-from sgmos_tools.labels import MOS_MOVING, PRED_MOVING
+from sgmos_tools.labels import MOS_MOVING
 from sgmos_tools.store import SequenceStore, open_store
 from sgmos_tools.store.lock import store_lock, writes_into
 from sgmos_tools.store.predictions import (
     compact_records,
     discard_partial_predictions,
     is_predicted,
+    predicted_counts,
     prepare_predictions_dir,
-    read_prediction,
     take_repairs,
     write_prediction,
 )
@@ -167,11 +167,7 @@ def segment_store(
         out, done, tasks = network_tasks(store, out_dir, model_path=model_path, device=device, batch=batch,
                                          workers=workers, force=force, save_prob=save_prob,
                                          chunk=default_chunk(executor, chunk))  # fmt: skip
-        moving = total = 0
-        for t in done:
-            n = store.num_points(t)
-            moving += int(np.count_nonzero(read_prediction(out, store.names[t], expected=n) == PRED_MOVING))
-            total += n
+        moving, total = predicted_counts(out, store, done)
         counts = executor.map(tasks, "segment (network)", progress)
         compact_records(out)
     moving += sum(c[0] for c in counts)

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from sgmos_tools.labels import MOS_MOVING, MOS_STATIC, PRED_MOVING
+from sgmos_tools.labels import MOS_MOVING, MOS_STATIC
 from sgmos_tools.peers.dufomap import DufomapLabeller, DufomapParams, dufomap_version, load_dufomap
 from sgmos_tools.store import SequenceStore, open_store
 from sgmos_tools.store.lock import store_lock, writes_into
@@ -24,8 +24,8 @@ from sgmos_tools.store.predictions import (
     compact_records,
     discard_partial_predictions,
     is_predicted,
+    predicted_counts,
     prepare_predictions_dir,
-    read_prediction,
     take_repairs,
     write_prediction,
 )
@@ -68,13 +68,8 @@ def label_store(
     dp = DufomapParams.from_kwargs(**params)
     todo = [t for t in range(len(store)) if not is_predicted(out, store.names[t])]
     discard_partial_predictions(out, (store.names[t] for t in todo))  # left by a killed try of this task
-    moving = total = 0
     pending = set(todo)
-    for t in range(len(store)):
-        if t not in pending:
-            n = store.num_points(t)
-            moving += int(np.count_nonzero(read_prediction(out, store.names[t], expected=n) == PRED_MOVING))
-            total += n
+    moving, total = predicted_counts(out, store, (t for t in range(len(store)) if t not in pending))
     if not todo:
         return moving, total, len(store)
     labeller = DufomapLabeller(dp, threads=threads)

@@ -16,15 +16,14 @@ from typing import Any
 import numpy as np
 
 from sgmos_tools.detect import GeometricDetector, GeometricParams
-from sgmos_tools.labels import PRED_MOVING
 from sgmos_tools.store import SequenceStore, open_store
 from sgmos_tools.store.lock import store_lock, writes_into
 from sgmos_tools.store.predictions import (
     compact_records,
     discard_partial_predictions,
     is_predicted,
+    predicted_counts,
     prepare_predictions_dir,
-    read_prediction,
     take_repairs,
     write_prediction,
 )
@@ -71,13 +70,9 @@ def label_scans(
     lanes = max(1, min(numba_threads(), len(todo)))
     # the range images of every scan within +-far of the lanes' scans are reused by the next ones: keep them all
     detector = GeometricDetector(store, gp, cache=2 * max(gp.far, gp.near) + 2 + lanes)
-    moving = total = 0
     done_before = set(scans) - set(todo)
-    for t in scans:
-        n = store.num_points(t)
-        total += n
-        if t in done_before:
-            moving += int(np.count_nonzero(read_prediction(out, store.names[t], expected=n) == PRED_MOVING))
+    moving, _ = predicted_counts(out, store, sorted(done_before))
+    total = sum(store.num_points(t) for t in scans)
 
     def label(t: int) -> int:
         """Test, vote, grow and write scan t; its moving points."""

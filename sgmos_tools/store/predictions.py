@@ -209,6 +209,17 @@ def read_label_file(path: Path, expected: int | None = None) -> np.ndarray:
     return np.frombuffer(data, dtype="<u4").copy()
 
 
+def predicted_counts(out: Path, store: SequenceStore, scans: Iterable[int]) -> tuple[int, int]:
+    """(moving points, points) of ``store``'s scans ``scans`` as already predicted in ``out`` (a resumed run's
+    share of the totals), each prediction read checked."""
+    moving = total = 0
+    for t in scans:
+        n = store.num_points(t)
+        moving += int(np.count_nonzero(read_prediction(out, store.names[t], expected=n) == PRED_MOVING))
+        total += n
+    return moving, total
+
+
 def compact_records(out: Path) -> None:
     """Rewrite a predictions folder's digest journal one sorted line a file (the same bytes every run)."""
     DigestJournal(out).compact()

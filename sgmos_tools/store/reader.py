@@ -56,6 +56,7 @@ class SequenceStore:
         ref = self.manifest.get("points_ref")
         self._points_dir = Path(ref) if ref else self.root / "points"
         self._poses: np.ndarray | None = None
+        self._times: np.ndarray | None = None
         self._records: dict[str, Record] | None = None
         self._mapped_ok: set[str] = set()  # files whose digest a memory map was checked against once
 
@@ -129,8 +130,10 @@ class SequenceStore:
     @property
     def times(self) -> np.ndarray:
         """(N,) float64 scan times in seconds."""
-        expect = Expect("<f8", (len(self),))
-        return load_npy(self.root / "times.npy", expect, self.records.get("times.npy"), self.rebuild)
+        if self._times is None:
+            expect = Expect("<f8", (len(self),))
+            self._times = load_npy(self.root / "times.npy", expect, self.records.get("times.npy"), self.rebuild)
+        return self._times
 
     @property
     def stats(self) -> dict[str, list[float]] | None:

@@ -14,9 +14,9 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..errors import StoreError
+from ..errors import StoreDamagedError, StoreError
 from ..sensors.model import Sensor
-from .files import DIGEST_FILE, Expect, Record, preprocess_command, problem, read_digests, scan_expect, scan_file
+from .files import DIGEST_FILE, Expect, Record, preprocess_command, read_checked, read_digests, scan_expect, scan_file
 from .manifest import MANIFEST, manifest_problems, read_manifest
 from .predictions import META, segment_command
 from .residuals import RESIDUALS_DIR
@@ -71,17 +71,13 @@ class _Checker:
         """Check one file (its record: ``record``, else the store's record of ``rel``)."""
         self.report.files += 1
         rec = record if record is not None else self.records.get(rel) if rel else None
+        why: str | None = None
         try:
-            data = path.read_bytes()
-        except FileNotFoundError:
-            why: str | None = "missing"
-        except IsADirectoryError:
-            why = "is a folder, expected a file"
-        except OSError as e:
-            why = f"unreadable ({e.strerror})"
+            data = read_checked(path, expect, rec, rebuild)
+        except StoreDamagedError as e:
+            why = e.problem
         else:
-            why = problem(data, expect, rec)
-            if why is None and expect.dtype is None and expect.count is not None:
+            if expect.dtype is None and expect.count is not None:
                 lines = sum(1 for ln in data.splitlines() if ln.strip() and not ln.startswith(b"#"))
                 if lines != expect.count:
                     why = f"has {lines} lines, expected {expect.count}"
