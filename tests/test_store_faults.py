@@ -290,6 +290,28 @@ def test_resumed_segment_rewrites_damaged_predictions(clean: dict[str, Path], tm
     assert run("verify", store).rc == 0
 
 
+def test_labels_renamed_into_place_but_never_recorded_are_labelled_again(
+    clean: dict[str, Path], tmp_path: Path
+) -> None:
+    """A worker killed between a prediction's rename and its journal record leaves labels nothing vouches for
+    (seen once under load, with a process pool whose broken pool killed the other worker mid-write): a resumed
+    segment labels that scan again instead of keeping them."""
+    from sgmos_tools.store.files import DIGEST_FILE
+
+    store = copy(clean, "m", tmp_path)
+    want = digests(store)
+    journal = store / "predictions" / DIGEST_FILE
+    kept = [line for line in journal.read_text().splitlines() if '"000003.label"' not in line]
+    assert len(kept) < len(journal.read_text().splitlines())
+    journal.write_text("\n".join(kept) + "\n")
+    label = store / "predictions/000003.label"
+    label.write_bytes(np.full(label.stat().st_size // 4, 9, dtype="<u4").tobytes())  # whole, plausible, unrecorded
+    r = run("segment", store, "--method", "geometric")
+    assert r.rc == 0, r.err
+    assert digests(store) == want  # the labels and the compacted journal as a clean run leaves them
+    assert run("verify", store).rc == 0
+
+
 def test_read_only_store(clean: dict[str, Path], tmp_path: Path) -> None:
     """Readers work; writers exit 2 with one line; nothing changes."""
     store = copy(clean, "m", tmp_path)

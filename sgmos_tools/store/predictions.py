@@ -139,7 +139,15 @@ def prediction_path(out: Path, name: str) -> Path:
 
 
 def is_predicted(out: Path, name: str) -> bool:
-    return prediction_path(out, name).is_file()
+    """Whether scan ``name``'s labels are written and recorded. A file is renamed into place before its record is
+    appended, so a worker killed between the two leaves labels the journal does not vouch for: those are labelled
+    again (a folder without a journal predates digests; its files count as they are)."""
+    path = prediction_path(out, name)
+    if not path.is_file():
+        return False
+    if not (Path(out) / DIGEST_FILE).is_file():
+        return True
+    return path.name in records(out)
 
 
 def discard_partial_predictions(out: Path, names: Iterable[str]) -> int:
