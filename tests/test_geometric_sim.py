@@ -24,8 +24,10 @@ from sgmos_tools.sensors import get_sensor
 from sgmos_tools.store.predictions import read_prediction
 
 SEED, FRAMES = 2, 24  # seed 7 is held apart for the README's report; 0-1 were used for tuning
-IOU = 0.913  # measured 0.9132 (0.9029 before the 3-D region growing, detector version 7)
+IOU = 0.944  # measured 0.9445 (0.9132 with max_incidence 80, 0.9029 before the 3-D region growing)
 FOUND = (132, 134)  # actor views found, of those with >= 30 points (126 before the 3-D growing)
+NEAR, NEAR_RECALL = 8.0, 0.992  # moving-car points nearer than NEAR metres: recall measured 0.9916 (0.9492
+# with the old max_incidence of 80 degrees), of 32,054
 FP_STRUCTURE = 493 / 629_135  # measured 0.078 %; parked cars: 0 of 84,726 points
 
 
@@ -208,3 +210,28 @@ def test_corrupt_pixels_file_is_refused_in_one_line(sim_store, tmp_path):
     assert res.exit_code != 0 and "Traceback" not in res.output
     assert path.name in res.output and len([ln for ln in res.output.splitlines() if "pixels" in ln]) == 1
     assert not (out / f"{store.names[3]}.label").exists()
+
+
+def test_close_passing_cars_are_found_on_their_roofs(sim_store):
+    """Issue 22, part 3: a car passing within a few metres shows the sensor mostly its roof and bonnet, level
+    surfaces it sees at 81-88 degrees' incidence. With no FREE evidence beyond 80 degrees (the old max_incidence)
+    those points could never be moving; 89 degrees admits them and the noise band (r tan(incidence)) still
+    protects the ground."""
+    from sgmos_tools.detect import GeometricDetector, GeometricParams
+
+    def near_recall(params: GeometricParams) -> tuple[float, int]:
+        det = GeometricDetector(sim_store, params)
+        hit = total = 0
+        for t in range(len(sim_store)):
+            raw = sim_store.labels(t)
+            near = np.linalg.norm(sim_store.points(t)[:, :3], axis=1) < NEAR
+            m = near & ((raw & 0xFFFF) == 252)  # moving-car
+            hit += int(np.count_nonzero(det.detect(t).moving[m]))
+            total += int(np.count_nonzero(m))
+        return hit / max(total, 1), total
+
+    now, total = near_recall(GeometricParams())
+    before, _ = near_recall(GeometricParams(max_incidence=80.0))
+    assert total > 20_000  # the sequence has close passes
+    assert now == pytest.approx(NEAR_RECALL, abs=0.004)
+    assert 1.0 - now <= (1.0 - before) / 3  # the incidence rule is what dropped them: misses 5.1 % -> 0.8 %

@@ -78,8 +78,11 @@ def test_window_min_protects_edges_from_pose_noise():
 
 def test_grazing_ego_and_outside_field_of_view_give_no_free_vote():
     p = np.array([[10.0, 0.0, -0.5]])
-    along_ray = np.array([[0.0, 0.0, 1.0]], dtype=np.float32)  # surface seen edge-on: normal across the ray
+    along_ray = np.array([[0.05, 0.0, 1.0]], dtype=np.float32) / np.float32(np.hypot(0.05, 1.0))
+    # a surface seen edge-on: its normal exactly across the ray (90 degrees' incidence, beyond max_incidence)
     assert _classify(p, _image(30.0), normals=along_ray)[0] == NONE
+    roof = np.array([[0.0, 0.0, 1.0]], dtype=np.float32)  # level, seen 87 degrees off its normal: a passing car's roof
+    assert _classify(p, _image(30.0), normals=roof)[0] == FREE  # seen through: evidence (issue 22)
     assert _classify([1.0, 0.0, -0.2], _image(30.0))[0] == NONE  # inside the ego range
     assert _classify([10.0, 0.0, 8.0], _image(30.0))[0] == NONE  # 38 degrees up: above the field of view
 

@@ -39,10 +39,11 @@ def test_predicted_labels_report_scores_and_dilate_helps(sim_store, tmp_path: Pa
     build_map(sim_store, plain, voxel=0.0)
     build_map(sim_store, dilated, voxel=0.0, dilate=0.3)
     a, b = evaluate_map(plain, sim_store), evaluate_map(dilated, sim_store)
-    # measured (deterministic sequence and detector): DA 80.61 / 92.31, SA 99.948 / 99.941 without / with dilate
-    # (77.64 / 91.56 before the 3-D region growing, detector version 7; 79.89 / 93.15 before issue 10's
-    # lateral-margin rule, which trades a little recall for fewer pole FPs)
-    assert a["DA"] == pytest.approx(80.6, abs=1.0) and b["DA"] == pytest.approx(92.3, abs=1.0)
+    # measured (deterministic sequence and detector): DA 88.91 / 93.59, SA 99.949 / 99.942 without / with dilate
+    # (80.61 / 92.31 with max_incidence 80, before issue 22's close-approach fix; 77.64 / 91.56 before the 3-D
+    # region growing, detector version 7; 79.89 / 93.15 before issue 10's lateral-margin rule, which trades a
+    # little recall for fewer pole FPs)
+    assert a["DA"] == pytest.approx(88.9, abs=1.0) and b["DA"] == pytest.approx(93.6, abs=1.0)
     for e in (a, b):
         assert e["SA"] == pytest.approx(99.95, abs=0.05)
         assert e["AA"] == pytest.approx(math.sqrt(e["SA"] * e["DA"]))

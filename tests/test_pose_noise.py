@@ -32,9 +32,9 @@ from sgmos_tools.store import SequenceStore
 from sgmos_tools.store.predictions import read_prediction
 
 SEED, FRAMES = 21, 12  # 0 and 3 were used for tuning
-IOU_EXACT = 0.8695  # measured 0.869458
+IOU_EXACT = 0.9391  # measured 0.939075 (0.869458 with max_incidence 80)
 BAND = 0.003  # measured drop 0.0000 (1x) and -0.0000 (2x): refinement gives the same labels back
-NO_REFINE_DROP = 0.010  # measured 0.0165 at 2x without refinement
+NO_REFINE_DROP = 0.010  # measured 0.0255 at 2x without refinement (0.0165 with max_incidence 80)
 
 
 def _store(src: Path, out: Path, sensor: Any, poses: str) -> SequenceStore:

@@ -27,7 +27,7 @@ class GeometricParams:
     tau0: float = 0.2  # sensor noise band (DUFOMap d_s)
     tau_rel: float = 0.01  # share of range (pose noise grows with range)
     beam_scale: float = 1.0  # multiplies the angular pixel size in the incidence term
-    max_incidence: float = 80.0  # no FREE evidence at more grazing incidence
+    max_incidence: float = 89.0  # no FREE evidence at more grazing incidence (80 hid the roofs of passing cars)
     default_incidence: float = 60.0  # where no normal could be estimated
     ego_range: float = 2.5  # points and query returns nearer than this carry no evidence
     max_view_change: float = 10.0  # a view turned further than this from the target's ...
