@@ -76,6 +76,27 @@ def test_window_min_protects_edges_from_pose_noise():
     assert _classify(p, img)[0] != FREE
 
 
+def test_dense_scans_widen_the_column_window_only_for_far_points():
+    """A dense scan tests with no column window, except from ``dense_wide_from`` on: there a pole whose return in
+    the other scan fell in the next column (pose error across a pixel edge grows with range) is still a hit."""
+
+    def state(xyz: list[float], background: float, wide_from: float) -> int:
+        p = np.array([xyz])
+        img = _image(background)
+        pr = project(np.array([[*xyz, 0.0]], dtype=np.float32), SENSOR)
+        img[pr.row[0], (pr.col[0] + 1) % SENSOR.W] = np.float32(np.linalg.norm(xyz))  # the pole, one column over
+        kw = {k: getattr(P, k) for k in ("tau0", "tau_rel", "beam_scale", "max_incidence", "default_incidence")}
+        normals = (-p / np.linalg.norm(p)).astype(np.float32)
+        return int(classify(p, normals, np.ones(1, bool), np.eye(4), img, SENSOR, half_rows=P.window_rows,
+                            half_cols=0, ego_range=P.ego_range, wide_from=wide_from, **kw)[0])  # fmt: skip
+
+    far, near = [60.0, 0.0, -1.5], [20.0, 0.0, -0.5]
+    assert state(far, 90.0, np.inf) == FREE  # no window: the background behind the pole's pixel
+    assert state(far, 90.0, 50.0) == HIT
+    assert state(near, 40.0, 50.0) == FREE  # close points keep the sharp window (close movers)
+    assert GeometricParams().dense_wide_from == 50.0
+
+
 def test_grazing_ego_and_outside_field_of_view_give_no_free_vote():
     p = np.array([[10.0, 0.0, -0.5]])
     along_ray = np.array([[0.05, 0.0, 1.0]], dtype=np.float32) / np.float32(np.hypot(0.05, 1.0))

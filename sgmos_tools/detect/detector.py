@@ -6,6 +6,7 @@ A point of scan t is moving when enough other scans, past and future, saw throug
 
 from __future__ import annotations
 
+import math
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -205,6 +206,7 @@ class GeometricDetector:
             "ego_range": p.ego_range,
             "max_view_change": p.max_view_change,
             "lateral_margin": p.lateral_margin,
+            "wide_from": p.dense_wide_from if p.dense_wide_from > 0 else math.inf,
         }
 
     def counts(self, t: int, xyz: np.ndarray, normals: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, ...]:

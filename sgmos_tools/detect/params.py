@@ -24,6 +24,7 @@ class GeometricParams:
     window_rows: int = 1  # half window (pose noise, beam spacing)
     window_cols: int = 1
     dense_columns: float = 1.5  # a scan with this many points per pixel or more tests with no column window (0: off)
+    dense_wide_from: float = 50.0  # ... except one column either side from this query range on (metres; 0: never)
     tau0: float = 0.2  # sensor noise band (DUFOMap d_s)
     tau_rel: float = 0.01  # share of range (pose noise grows with range)
     beam_scale: float = 1.0  # multiplies the angular pixel size in the incidence term
@@ -71,7 +72,7 @@ class GeometricParams:
         if not 0.0 <= self.free_ratio <= 1.0:
             raise ConfigError("geometric parameter free_ratio must lie in [0, 1]")
         for name in ("tau0", "tau_rel", "beam_scale", "ego_range", "grow_tau0", "grow_rel", "lateral_margin",
-                     "grow_radius", "dense_columns"):  # fmt: skip
+                     "grow_radius", "dense_columns", "dense_wide_from"):  # fmt: skip
             if getattr(self, name) < 0:
                 raise ConfigError(f"geometric parameter {name} must be >= 0")
 

@@ -39,6 +39,7 @@ class VisibilityTest(NamedTuple):
     ego: float  # ego_range
     min_cos_view: float  # cos of max_view_change
     lateral_margin: float
+    wide_from: float  # query ranges from which the column window is at least one column (inf: never)
 
 
 def extended_fov(sensor: Sensor) -> tuple[float, float, int]:
@@ -111,6 +112,8 @@ def _state_at(
     frame. The one definition of the test, shared by both kernels below."""
     H, W = ranges.shape
     half_rows, half_cols, ego, lateral_margin = c.half_rows, c.half_cols, c.ego, c.lateral_margin
+    if r >= c.wide_from:
+        half_cols = max(half_cols, 1)
     # the centre pixel first: most static points hit there, and any hit decides
     if _is_hit(ranges[row, col], r, tau, ego):
         return 2
@@ -325,6 +328,7 @@ def kernel_constants(
     ego_range: float,
     max_view_change: float = 180.0,
     lateral_margin: float = 0.0,
+    wide_from: float = math.inf,
 ) -> VisibilityTest:
     """The kernels' `VisibilityTest` from the sensor and the test's parameters (degrees, metres)."""
     up, down, _ = extended_fov(sensor)
@@ -342,6 +346,7 @@ def kernel_constants(
         float(ego_range),
         math.cos(math.radians(min(max_view_change, 180.0))),
         float(lateral_margin),
+        float(wide_from),
     )
 
 
