@@ -187,6 +187,7 @@ RENDERERS: dict[str, Callable[[dict[str, Any]], str]] = {
     "demo-report": _demo_report,
     "static-world": _static_world,
     "peers": _peers,
+    "peers-dilate": _peers,
     "map-scores": _map_scores,
     "threads": _threads,
     "model-facts": _model_facts,
