@@ -102,12 +102,16 @@ def _timed(fn: Callable[[], R]) -> tuple[R, float]:
 
 
 def _uniform_for_geometric(input: Path, sensor: Any) -> Any:
-    """The geometric method reads uniform range images: a beam-mode sensor (given or declared) is used uniform."""
+    """The geometric method reads uniform range images: a beam-mode sensor (given or declared) is used uniform, at
+    the `GEOMETRIC_COLUMNS` its settings were tuned at when the table has more."""
+    from sgmos_tools.detect import GEOMETRIC_COLUMNS
     from sgmos_tools.sensors import get_sensor
     from sgmos_tools.sensors.declared import data_sensor
 
     chosen = get_sensor(sensor) if sensor is not None else (data_sensor(input) or (None,))[0]
-    return chosen.with_projection("uniform") if chosen is not None and chosen.projection != "uniform" else sensor
+    if chosen is None or chosen.projection == "uniform":
+        return sensor
+    return chosen.with_projection("uniform").with_resolution(W=min(chosen.W, GEOMETRIC_COLUMNS))
 
 
 def _checkpoint_sensor(model: Path) -> Any:

@@ -60,14 +60,30 @@ def test_run_with_a_model_preprocesses_at_the_checkpoints_size(kitti_seq, tmp_pa
     assert (store.sensor.H, store.sensor.W) == (64, 512)
 
 
-def test_geometric_run_on_ouster_uses_its_table_in_uniform_images(ouster_root, tmp_path):
+def test_geometric_run_on_ouster_uses_its_table_in_uniform_images_at_the_tuned_width(ouster_root, tmp_path):
+    """The table's 1024 columns become 512 uniform ones: the width the geometric method's settings were tuned at."""
     from sgmos_tools.detect import GeometricDetector
 
     out = tmp_path / "run"
     res = runner.invoke(app, ["run", str(ouster_root / "sequences" / "00"), "--out", str(out), "--no-map", "--quiet"])
     assert res.exit_code == 0, res.output
     s = SequenceStore(out / "store").sensor
-    assert (s.H, s.W, s.projection) == (128, 1024, "uniform") and s.beams is not None
+    assert (s.H, s.W, s.projection) == (128, 512, "uniform") and s.beams is not None
     (beams,) = preprocess_input(ouster_root / "sequences" / "00", tmp_path / "b", poses="dataset", workers=1)
     with pytest.raises(ConfigError, match="uniform range images"):
         GeometricDetector(beams.store)
+
+
+def test_declared_table_fits_in_other_columns_only_as_itself_in_uniform_images(tmp_path):
+    from sgmos_tools.sensors import get_sensor
+    from sgmos_tools.sensors.declared import check_declared
+
+    table = get_sensor("hdl64e-beams")
+    declared = (table, tmp_path / "meta.json")
+    check_declared(table.with_projection("uniform").with_resolution(W=512), declared, force=False)
+    with pytest.raises(ConfigError, match="does not fit the data"):
+        check_declared(table.with_resolution(W=512), declared, force=False)  # the table's own layout: its columns
+    with pytest.raises(ConfigError, match="does not fit the data"):
+        other = get_sensor("os1-64-beams").with_projection("uniform").with_resolution(W=512)  # 64 beams, not these
+        check_declared(other, declared, force=False)
+    check_declared(get_sensor("hdl64-512"), declared, force=True)

@@ -8,6 +8,12 @@ from typing import Any
 
 from ..errors import ConfigError
 
+# The uniform image width the geometric method reads a beam table's scans in (`run` preprocesses so): every
+# setting was tuned at 512 columns, where each pixel bins several firings; at a table's own 1024-2080 columns a
+# fifth of the pixels stay empty and withhold votes (HDL-64E table, 80 scans: 95.0 % moving IoU at 512 against
+# 82.6 % at 2080).
+GEOMETRIC_COLUMNS = 512
+
 
 @dataclass(frozen=True)
 class GeometricParams:

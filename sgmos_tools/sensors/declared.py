@@ -58,10 +58,13 @@ def data_sensor(input: str | Path) -> tuple[Sensor, Path] | None:
 
 
 def check_declared(chosen: Sensor, declared: tuple[Sensor, Path] | None, force: bool) -> None:
-    """Refuse a chosen sensor whose image size differs from the one the data declares, unless forced."""
+    """Refuse a chosen sensor whose image size differs from the one the data declares, unless forced. The
+    declared beam table itself in a uniform image of other columns fits (`run` reads tables so)."""
     if declared is None or force:
         return
     d, path = declared
+    if chosen.projection == "uniform" and chosen.beams is not None and chosen.beams == d.beams and chosen.H == d.H:
+        return
     if (chosen.H, chosen.W) != (d.H, d.W):
         raise ConfigError(
             f"--sensor {chosen.name} ({chosen.H}x{chosen.W}) does not fit the data: {path} declares {d.name} "
