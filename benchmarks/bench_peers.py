@@ -18,6 +18,9 @@ Writes ``--json-out`` (benchmarks/results/peers.json), which ``benchmarks/readme
 
     python benchmarks/bench_peers.py --frames 30 --json-out benchmarks/results/peers.json
     python benchmarks/bench_peers.py --sensors hdl64e-beams --skews off --frames 12 --no-kitti     # a quick look
+
+``--append`` adds rows to an existing ``--json-out`` written with the same settings; only seeds and ``--frames`` may
+differ (longer drives for some sensors: each row records its scans).
 """
 
 from __future__ import annotations
@@ -155,11 +158,13 @@ def main() -> None:
 
     if a.append and a.json_out is not None and a.json_out.is_file():
         old = json.loads(a.json_out.read_text())
-        differ = [k for k in meta if k not in ("seeds", "command") and old.get(k) != meta[k]]
+        differ = [k for k in meta if k not in ("seeds", "frames", "command") and old.get(k) != meta[k]]
         if differ:
             raise SystemExit(f"--append: {a.json_out} was written with other {', '.join(differ)}")
         rows.extend(old["rows"])
         meta["seeds"] = sorted(set(old["seeds"]) | set(a.seeds))
+        frames = sorted({*(old["frames"] if isinstance(old["frames"], list) else [old["frames"]]), a.frames})
+        meta["frames"] = frames[0] if len(frames) == 1 else frames  # each row says its own scans
         meta["appended"] = [*old.get("appended", []), meta["command"] + " --append"]
         meta["command"] = old["command"]
 

@@ -116,6 +116,7 @@ def _peers(d: dict[str, Any]) -> str:
             )
     p = d["dufomap_params"]
     seeds = ", ".join(str(s) for s in d["seeds"])
+    scans = "scans as in the table" if isinstance(d["frames"], list) else f"{d['frames']} scans"
     dilate = f" (nor within {d['dilate']:g} m of one)" if d["dilate"] else ""
     changed = d.get("dufomap_overrides") or {}
     which = "its paper's settings (its Python main.py's)"
@@ -124,7 +125,7 @@ def _peers(d: dict[str, Any]) -> str:
         which = f"its paper's settings but {swaps} (the choice is explained beside the table)"
     commands = [d.get("command", "python benchmarks/bench_peers.py"), *d.get("appended", [])]
     foot = (
-        f"Simulated drives: seed {seeds} (no setting of either method was chosen on it), {d['frames']} scans, exact "
+        f"Simulated drives: seed {seeds} (no setting of either method was chosen on it), {scans}, exact "
         f"poses; ours on uniform images {d['width']} columns wide. Both methods on {d['threads']} threads "
         f"({d['cores']} cores shared with other jobs, so seconds are indicative). DUFOMap {d['dufomap_version']} "
         f"with {which}: {p['resolution']:g} m voxels, d_s {p['d_s']:g}, d_p {p['d_p']}, points "
@@ -188,6 +189,8 @@ RENDERERS: dict[str, Callable[[dict[str, Any]], str]] = {
     "static-world": _static_world,
     "peers": _peers,
     "peers-dilate": _peers,
+    "peers-long": _peers,
+    "peers-long-dilate": _peers,
     "map-scores": _map_scores,
     "threads": _threads,
     "model-facts": _model_facts,

@@ -31,6 +31,9 @@ def test_readme_tables_match_the_benchmark_json() -> None:
         "map-scores",
         "model-facts",
         "peers",
+        "peers-dilate",
+        "peers-long",
+        "peers-long-dilate",
         "static-world",
         "threads",
     ]  # each table once, wherever it lives
