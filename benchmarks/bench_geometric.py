@@ -87,14 +87,19 @@ def score(store: SequenceStore, pred_dir: Path) -> dict[str, Any]:
 
 
 def map_scores(
-    store: SequenceStore, work: Path, tag: str, labels: str = "predictions", dilate: float = 0.0
+    store: SequenceStore,
+    work: Path,
+    tag: str,
+    labels: str = "predictions",
+    dilate: float = 0.0,
+    dilate_world: float = 0.0,
 ) -> dict[str, Any]:
     """SA / DA / AA (percent) of the raw-resolution map built with ``labels`` (benchmark radius 0.05 m)."""
     from sgmos_tools.pipelines.build_map import build_map
     from sgmos_tools.pipelines.evaluate_map import evaluate_map
 
     path = work / f"map-{tag}.ply"
-    build_map(store, path, labels=labels, voxel=0.0, drop_moving=True, dilate=dilate)
+    build_map(store, path, labels=labels, voxel=0.0, drop_moving=True, dilate=dilate, dilate_world=dilate_world)
     r = evaluate_map(path, store)
     return {k: r[k] for k in ("SA", "DA", "AA", "map_points")}
 

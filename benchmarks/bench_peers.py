@@ -111,6 +111,8 @@ def command(a: argparse.Namespace) -> str:
         parts.append("--dufomap " + " ".join(a.dufomap))
     if a.dilate:
         parts.append(f"--dilate {a.dilate:g}")
+    if a.dilate_world:
+        parts.append(f"--dilate-world {a.dilate_world:g}")
     parts.append("--no-kitti" if a.no_kitti else "--kitti-poses " + " ".join(a.kitti_poses))
     return " ".join([*parts, "--json-out benchmarks/results/peers.json"])
 
@@ -132,6 +134,7 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=len(os.sched_getaffinity(0)), help="for both methods")
     ap.add_argument("--dufomap", nargs="*", default=[], help="DufomapParams overrides KEY=VALUE (default: paper)")
     ap.add_argument("--dilate", type=float, default=0.0, help="build-map --dilate, for both methods' maps")
+    ap.add_argument("--dilate-world", type=float, default=0.0, help="build-map --dilate-world, for both methods' maps")
     ap.add_argument("--no-map", action="store_true")
     ap.add_argument("--no-kitti", action="store_true")
     ap.add_argument("--kitti-poses", nargs="+", default=["dataset"])
@@ -152,7 +155,8 @@ def main() -> None:
     warmed = False
 
     meta = {"benchmark": "peers", "frames": a.frames, "seeds": a.seeds, "width": a.width, "threads": a.threads,
-            "dilate": a.dilate, "dufomap_version": dufomap_version(), "cores": len(os.sched_getaffinity(0)),
+            "dilate": a.dilate, "dilate_world": a.dilate_world, "dufomap_version": dufomap_version(),
+            "cores": len(os.sched_getaffinity(0)),
             "dufomap_params": DufomapParams.from_kwargs(**dufo).to_dict(), "dufomap_overrides": dufo,
             "dufomap_defaults": DufomapParams().to_dict(), "command": command(a)}  # fmt: skip
 
@@ -194,7 +198,8 @@ def main() -> None:
                            **score(store, pred)}  # fmt: skip
                     if not a.no_map:
                         tag = f"{name}-{seed}-{skew}-{method}"
-                        row.update(map_scores(store, a.work, tag, labels=str(pred), dilate=a.dilate))
+                        row.update(map_scores(store, a.work, tag, labels=str(pred), dilate=a.dilate,
+                                              dilate_world=a.dilate_world))  # fmt: skip
                     emit(row)
     if not a.no_kitti:
         seq = a.data / "semantickitti-00-real" / "sequences" / "00"

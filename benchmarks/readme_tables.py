@@ -118,6 +118,8 @@ def _peers(d: dict[str, Any]) -> str:
     seeds = ", ".join(str(s) for s in d["seeds"])
     scans = "scans as in the table" if isinstance(d["frames"], list) else f"{d['frames']} scans"
     dilate = f" (nor within {d['dilate']:g} m of one)" if d["dilate"] else ""
+    if d.get("dilate_world"):
+        dilate += f" (nor within {d['dilate_world']:g} m of a point labelled moving in any scan)"
     changed = d.get("dufomap_overrides") or {}
     which = "its paper's settings (its Python main.py's)"
     if changed:

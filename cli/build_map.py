@@ -49,6 +49,13 @@ def build_map(
     dilate: Annotated[
         float, typer.Option(help="Also remove static-labelled points within this many metres of a moving point.")
     ] = 0.0,
+    dilate_world: Annotated[
+        float,
+        typer.Option(
+            "--dilate-world",
+            help="Also remove map points within this many metres of a point labelled moving in any scan (world frame).",
+        ),
+    ] = 0.0,
     movable_only: Annotated[
         bool,
         typer.Option(
@@ -108,6 +115,7 @@ def build_map(
             frames=frames,
             dynamic_out=dynamic_out,
             dilate=dilate,
+            dilate_world=dilate_world,
             movable_only=movable_only,
             semantics=semantics,
             vote=vote,
@@ -132,6 +140,7 @@ def build_map(
         ("points used", f"{r.points_used:,} of {r.points_read:,}"),
         ("points labelled moving", f"{r.points_moving:,}"),
         ("  of them by --dilate", f"{r.points_dilated:,}"),
+        ("map points removed by --dilate-world", f"{r.points_dilated_world:,}"),
         ("moving points spared (--movable-only)", f"{r.points_spared:,}"),
         ("map", f"{r.out} ({r.map_points:,} {'points' if r.voxel == 0 else f'voxels of {r.voxel} m'})"),
     ]

@@ -58,6 +58,13 @@ def run(
         float,
         typer.Option(help="Also drop static-labelled points within this many metres of a moving one (0: off)."),
     ] = 0.3,
+    dilate_world: Annotated[
+        float,
+        typer.Option(
+            "--dilate-world",
+            help="Also drop map points within this many metres of a point labelled moving in any scan (0: off).",
+        ),
+    ] = 0.05,
     no_map: Annotated[bool, typer.Option("--no-map", help="Stop after the predictions.")] = False,
     geo: Annotated[
         list[str] | None,
@@ -111,6 +118,7 @@ def run(
             residuals=residuals,
             voxel=voxel,
             dilate=dilate,
+            dilate_world=dilate_world,
             map=not no_map,
             device=device,
             force=force,

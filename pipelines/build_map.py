@@ -44,6 +44,7 @@ class BuildMapResult:
     points_used: int  # finite and inside the range window
     points_moving: int  # labelled moving (after --movable-only, with --dilate)
     points_dilated: int  # static-labelled points removed by --dilate
+    points_dilated_world: int  # map points (voxels at --voxel > 0) removed by --dilate-world
     points_spared: int  # moving-labelled points kept by --movable-only
     map_points: int
     removed_points: int  # points (raw) or voxels in the removed cloud
@@ -78,6 +79,7 @@ def _check_options(
     drop_moving: bool,
     dynamic_out: Path | None,
     movable_only: bool,
+    dilate_world: float = 0.0,
 ) -> None:
     """ConfigError for options build-map cannot run with, or that need --drop-moving without it."""
     if voxel < 0:
@@ -88,12 +90,16 @@ def _check_options(
         raise ConfigError(f"--max-range ({max_range}) must exceed --min-range ({min_range or 0.0})")
     if dilate < 0:
         raise ConfigError(f"--dilate must not be negative, got {dilate}")
+    if not dilate_world >= 0:
+        raise ConfigError(f"--dilate-world must not be negative, got {dilate_world}")
     if vote is not None and not 0.0 <= vote < 1.0:
         raise ConfigError(f"--vote is the share of static sightings a voxel must exceed, in [0, 1); got {vote}")
     if vote_voxel is not None and vote_voxel <= 0:
         raise ConfigError(f"--vote-voxel must be positive, got {vote_voxel}")
-    if not drop_moving and (dilate > 0 or vote is not None or dynamic_out is not None or movable_only):
-        raise ConfigError("--dilate, --vote, --movable-only and --dynamic-out need --drop-moving")
+    if not drop_moving and (
+        dilate > 0 or dilate_world > 0 or vote is not None or dynamic_out is not None or movable_only
+    ):
+        raise ConfigError("--dilate, --dilate-world, --vote, --movable-only and --dynamic-out need --drop-moving")
 
 
 def _label_sources(
@@ -162,14 +168,15 @@ def _accumulate(
                 c.spared += picked.spared
                 c.dilated += picked.dilated
                 c.no_sem += picked.no_semantics
+                labelled = picked.labelled
             else:
-                moving = np.zeros(pts.shape[0], dtype=bool)
+                moving = labelled = np.zeros(pts.shape[0], dtype=bool)
             world = transform_points(store.pose(i), xyz[valid])
             inten = pts[valid, 3].astype(np.float64)
             mv = moving[valid]
             c.used += int(valid.sum())
             c.moving += int(mv.sum())
-            acc.add(world, inten, mv, cls[valid] if cls is not None else None)
+            acc.add(world, inten, mv, cls[valid] if cls is not None else None, seeds=labelled[valid])
             bar.advance()
     return c
 
@@ -188,6 +195,7 @@ def _write_meta(
     vote: float | None,
     grid_voxel: float | None,
     attributes: bool,
+    dilate_world: float = 0.0,
 ) -> None:
     """Write the JSON beside the map (:func:`meta_path`): how it was built, read back by evaluate-map."""
     meta = {
@@ -200,6 +208,7 @@ def _write_meta(
         "min_range": min_range,
         "max_range": max_range,
         "dilate": dilate,
+        "dilate_world": dilate_world,
         "movable_only": movable_only,
         "semantics": None if semantics is None else str(semantics),
         "vote": vote,
@@ -230,6 +239,7 @@ def build_map(
     vote_voxel: float | None = None,
     preview: str | Path | None = None,
     attributes: bool = False,
+    dilate_world: float = 0.0,
     progress: Progress | None = None,
 ) -> BuildMapResult:
     """Build the static map of ``store`` into ``out`` (.pcd or .ply); see the module docstring.
@@ -249,12 +259,12 @@ def build_map(
     store = store if isinstance(store, SequenceStore) else open_store(store)
     out = check_cloud_path(out)
     dyn = None if dynamic_out is None else check_cloud_path(dynamic_out)
-    _check_options(voxel, min_range, max_range, dilate, vote, vote_voxel, drop_moving, dyn, movable_only)
+    _check_options(voxel, min_range, max_range, dilate, vote, vote_voxel, drop_moving, dyn, movable_only, dilate_world)
     sel = select_frames(frames, len(store))
     source, sem_source = _label_sources(
         store, labels, semantics, drop_moving=drop_moving, movable_only=movable_only, sel=sel
     )
-    acc = MapAccumulator(voxel, vote=vote, vote_voxel=vote_voxel, attributes=attributes)
+    acc = MapAccumulator(voxel, vote=vote, vote_voxel=vote_voxel, attributes=attributes, dilate_world=dilate_world)
     c = _accumulate(
         store,
         sel,
@@ -288,6 +298,7 @@ def build_map(
         points_used=c.used,
         points_moving=c.moving,
         points_dilated=c.dilated,
+        points_dilated_world=acc.n_dilated_world,
         points_spared=c.spared,
         map_points=int(clouds.map_xyz.shape[0]),
         removed_points=clouds.n_removed,
@@ -309,5 +320,6 @@ def build_map(
         vote=vote,
         grid_voxel=acc.grid_voxel,
         attributes=clouds.attributes is not None,
+        dilate_world=dilate_world,
     )
     return result

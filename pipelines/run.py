@@ -226,6 +226,7 @@ def run_all(
     residuals: int = 0,
     voxel: float = 0.1,
     dilate: float = 0.3,
+    dilate_world: float = 0.05,
     map: bool = True,
     device: str = "auto",
     batch: int = 4,
@@ -287,7 +288,8 @@ def run_all(
         map_t0 = time.perf_counter()
         map_tasks = [
             Task(f"build-map {s.root.name}", build_map, (s.root, p),
-                 {"labels": "predictions", "voxel": voxel, "drop_moving": True, "dilate": dilate})
+                 {"labels": "predictions", "voxel": voxel, "drop_moving": True, "dilate": dilate,
+                  "dilate_world": dilate_world})
             for s, p in zip(stores, map_paths, strict=True)
         ]  # fmt: skip
         maps = executor.map(map_tasks, "build-map", progress)

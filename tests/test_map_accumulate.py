@@ -42,6 +42,7 @@ def test_movable_only_judges_by_the_semantics_given_and_flags_labels_without_cla
 def test_dilation_drops_valid_static_points_near_moving_ones() -> None:
     got = select_moving(labels(252, 40, 40, 40), ALL, XYZ, dilate=0.1)
     assert got.moving.tolist() == [True, False, True, False] and got.dilated == 1
+    assert got.labelled.tolist() == [True, False, False, False]  # what --dilate-world measures from: no cascade
     invalid_near = np.array([True, True, False, True])
     assert select_moving(labels(252, 40, 40, 40), invalid_near, XYZ, dilate=0.1).dilated == 0
 

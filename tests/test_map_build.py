@@ -12,6 +12,7 @@ import open3d as o3d
 import pytest
 from map_fixtures import BUILDING, make_store, write_noisy_predictions
 
+from sgmos_tools.errors import ConfigError
 from sgmos_tools.geometry import transform_points
 from sgmos_tools.labels import MOS_MOVING, is_moving_raw, to_mos
 from sgmos_tools.mapping.cloud_io import read_cloud
@@ -125,6 +126,45 @@ def test_dilate_removes_static_points_next_to_moving_ones(store, tmp_path: Path)
     assert r.points_dilated > 0
     assert dil["DA"] > base["DA"] + 5  # missed car points sit next to detected ones
     assert dil["SA"] < base["SA"]  # the price: road points under the car go too
+
+
+def test_dilate_world_removes_what_other_scans_saw_next_to_a_removed_point() -> None:
+    """A point of scan B 3 cm from a point scan A labelled moving goes (a missed part of the mover, or the road
+    under its tyre); one 13 cm away stays; in raw mode and between neighbouring voxels alike."""
+    from sgmos_tools.mapping.accumulate import MapAccumulator
+
+    a = np.array([[0.09, 0.0, 0.0], [5.0, 0.0, 0.0]])
+    b = np.array([[0.12, 0.0, 0.0], [0.22, 0.0, 0.0], [5.0, 1.0, 0.0]])
+    for voxel in (0.0, 0.1):
+        acc = MapAccumulator(voxel, dilate_world=0.05)
+        acc.add(a, np.zeros(2), np.array([True, False]), None)
+        acc.add(b, np.zeros(3), np.zeros(3, bool), None)
+        c = acc.clouds(removed=True, removed_classes=False)
+        kept = {tuple(np.round(p.astype(np.float64), 2).tolist()) for p in c.map_xyz}
+        assert (0.12, 0.0, 0.0) not in kept and (0.22, 0.0, 0.0) in kept, (voxel, kept)
+        assert {(5.0, 0.0, 0.0), (5.0, 1.0, 0.0)} <= kept and acc.n_dilated_world == 1
+        assert c.n_removed == 2
+        none = MapAccumulator(voxel)
+        none.add(a, np.zeros(2), np.array([True, False]), None)
+        none.add(b, np.zeros(3), np.zeros(3, bool), None)
+        assert none.clouds(removed=False, removed_classes=False).map_xyz.shape[0] == 4
+
+
+def test_dilate_world_leaves_no_map_point_near_a_moving_one(store, tmp_path: Path) -> None:
+    out = tmp_path / "w.pcd"
+    r = build_map(store, out, labels="ground-truth", voxel=0.0, dilate_world=0.5)  # the fixture's gaps: 0.3 m
+    base = evaluate_map(_built(store, tmp_path / "g.pcd", labels="ground-truth", voxel=0.0), store)
+    wide = evaluate_map(out, store)
+    assert r.points_dilated_world > 0 and json.loads(meta_path(out).read_text())["dilate_world"] == 0.5
+    assert wide["SA"] < base["SA"] and wide["DA"] >= base["DA"]
+    kept, _ = read_cloud(out)
+    xyz, _, mov = gt_world(store)
+    moving = xyz[mov]
+    sample = kept[np.random.default_rng(0).choice(kept.shape[0], 3000, replace=False)].astype(np.float64)
+    d2 = ((sample[:, None, :] - moving[None, ::4, :]) ** 2).sum(-1).min(axis=1)  # brute force, every 4th mover
+    assert d2.min() > 0.5**2 - 1e-6
+    with pytest.raises(ConfigError, match="--dilate-world"):
+        build_map(store, tmp_path / "x.pcd", dilate_world=-1.0)
 
 
 def test_vote_restores_consistency_across_scans(store, tmp_path: Path) -> None:

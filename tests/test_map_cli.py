@@ -60,6 +60,7 @@ def test_build_then_evaluate_as_json(store, tmp_path: Path) -> None:
         (["--labels", "ground-truth", "--frames", "50:60"], ["--frames"]),
         (["--labels", "ground-truth", "--voxel", "-1"], ["--voxel"]),
         (["--labels", "ground-truth", "--vote", "1.5"], ["--vote"]),
+        (["--labels", "ground-truth", "--dilate-world", "-0.1"], ["--dilate-world", "negative"]),
         (["--labels", "ground-truth", "--min-range", "10", "--max-range", "5"], ["--max-range"]),
     ],
 )

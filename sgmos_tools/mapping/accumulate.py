@@ -15,6 +15,7 @@ import numpy as np
 
 from ..labels import PRED_MOVING
 from .cloud_io import write_cloud
+from .neighbours import RadiusIndex
 from .voxel_grid import VoxelGrid
 
 DEFAULT_VOTE_VOXEL = 0.1
@@ -42,13 +43,25 @@ class MapAccumulator:
 
     ``vote`` F (None: decide per point) keeps a voxel iff its static votes exceed F times all its votes (one vote
     per scan that put points in it); ``attributes`` keeps per-voxel ``scans_seen`` and ``moving_share``. At voxel 0
-    both count on a grid of ``vote_voxel`` (default 0.1 m) beside the raw points.
+    both count on a grid of ``vote_voxel`` (default 0.1 m) beside the raw points. ``dilate_world`` R > 0 then also
+    removes every map point (a voxel's mean at ``voxel`` > 0) within R of a point labelled moving in any scan (the
+    ``seeds`` of `add`): the points of a moving object that its labels missed next to those they caught, in this
+    scan or another, and what touches them (the road under tyres).
     """
 
     def __init__(
-        self, voxel: float, *, vote: float | None = None, vote_voxel: float | None = None, attributes: bool = False
+        self,
+        voxel: float,
+        *,
+        vote: float | None = None,
+        vote_voxel: float | None = None,
+        attributes: bool = False,
+        dilate_world: float = 0.0,
     ) -> None:
         self.voxel = voxel
+        self.dilate_world = dilate_world
+        self.n_dilated_world = 0  # map points (voxels at voxel > 0) that dilate_world removed
+        self._seed_parts: list[np.ndarray] = []  # with dilate_world: the points labelled moving, float32
         self.vote = vote
         self.attributes = attributes
         with_votes = vote is not None or attributes
@@ -58,9 +71,17 @@ class MapAccumulator:
         self._raw_parts: list[_RawPart] = []
         self._slot_class = np.zeros(0, dtype=np.uint16)  # per voxel (voxel > 0, classes given): removed points' class
 
-    def add(self, world: np.ndarray, intensity: np.ndarray, moving: np.ndarray, classes: np.ndarray | None) -> None:
-        """Fold in one scan's world-frame points (float64 (N, 3)), intensities, moving flags and, for the removed
-        cloud's colours, classes (None: not wanted)."""
+    def add(
+        self,
+        world: np.ndarray,
+        intensity: np.ndarray,
+        moving: np.ndarray,
+        classes: np.ndarray | None,
+        seeds: np.ndarray | None = None,
+    ) -> None:
+        """Fold in one scan's world-frame points (float64 (N, 3)), intensities, moving flags (the points removed)
+        and, for the removed cloud's colours, classes (None: not wanted); ``seeds``: the points labelled moving,
+        before any dilation (None: ``moving``), which ``dilate_world`` measures from."""
         grid = self.grid
         slots = grid.add(world, intensity, moving) if grid is not None else None
         if classes is not None and self.voxel > 0 and grid is not None and slots is not None:
@@ -71,6 +92,10 @@ class MapAccumulator:
             self._slot_class[slots[moving]] = classes[moving]
         if self.voxel == 0:
             self._raw_parts.append((world.astype(np.float32), intensity.astype(np.float32), moving, slots, classes))
+        if self.dilate_world > 0:
+            seed = moving if seeds is None else seeds
+            if seed.any():
+                self._seed_parts.append(world[seed].astype(np.float32))
 
     def clouds(self, *, removed: bool, removed_classes: bool) -> MapClouds:
         """The map and what it removed; at a voxel size > 0 the removed cloud is built only when ``removed`` (someone
@@ -104,10 +129,30 @@ class MapAccumulator:
             map_xyz, map_i, rem_xyz, rem_i, map_slots, rem_class = _split_raw(self._raw_parts, keep_voxel)
             self._raw_parts.clear()
             n_removed = rem_xyz.shape[0]
+        if self.dilate_world > 0:
+            refs = _concat_points(self._seed_parts)
+            self._seed_parts.clear()
+            near = RadiusIndex(refs, self.dilate_world).within(map_xyz) if refs.shape[0] else np.zeros(0, bool)
+            if near.any():
+                self.n_dilated_world = int(near.sum())
+                n_removed += self.n_dilated_world
+                if self.voxel == 0 or removed:
+                    rem_xyz = np.concatenate([rem_xyz, map_xyz[near]]).astype(map_xyz.dtype)
+                    rem_i = np.concatenate([rem_i, map_i[near]]).astype(map_i.dtype)
+                    if rem_class is not None:
+                        rem_class = np.concatenate(
+                            [rem_class, np.full(self.n_dilated_world, PRED_MOVING, rem_class.dtype)]
+                        )
+                map_xyz, map_i = map_xyz[~near], map_i[~near]
+                map_slots = None if map_slots is None else map_slots[~near]
         extra = None
         if seen is not None and share is not None and map_slots is not None:
             extra = {"scans_seen": seen[map_slots], "moving_share": share[map_slots]}
         return MapClouds(map_xyz, map_i, rem_xyz, rem_i, rem_class, n_removed, extra)
+
+
+def _concat_points(parts: list[np.ndarray]) -> np.ndarray:
+    return np.concatenate(parts) if parts else np.zeros((0, 3), dtype=np.float32)
 
 
 def _split_raw(

@@ -14,14 +14,16 @@ from .neighbours import RadiusIndex
 
 class MovingPoints(NamedTuple):
     """One scan's moving points (N,) bool, the semantic class of each point (uint16, for --dynamic-out; else None),
-    the moving-labelled points kept for their class, the static-labelled ones dropped by dilation, and whether
-    --movable-only found no semantic classes to judge by (then every moving point is dropped)."""
+    the moving-labelled points kept for their class, the static-labelled ones dropped by dilation, whether
+    --movable-only found no semantic classes to judge by (then every moving point is dropped), and the moving
+    points before dilation (N,) bool (what --dilate-world measures from)."""
 
     moving: np.ndarray
     classes: np.ndarray | None
     spared: int
     dilated: int
     no_semantics: bool
+    labelled: np.ndarray
 
 
 def select_moving(
@@ -56,9 +58,10 @@ def select_moving(
             spare = moving & ~movable_mask(sem_or_none)
             spared = int(spare.sum())
             moving &= ~spare
+    labelled = moving.copy()
     if dilate > 0 and moving.any():
         cand = valid & ~moving
         near = RadiusIndex(xyz[moving], dilate).within(xyz[cand])
         dilated = int(near.sum())
         moving[np.flatnonzero(cand)[near]] = True
-    return MovingPoints(moving, cls, spared, dilated, no_semantics)
+    return MovingPoints(moving, cls, spared, dilated, no_semantics, labelled)
