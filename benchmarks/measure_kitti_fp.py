@@ -5,7 +5,10 @@ with KISS-ICP's, runs the geometric detector on frame 0 and counts, against the 
 the moving points found (of 88) and the static points called moving, per SemanticKITTI class. Only six scans
 exist here, so the detector's window is what they give (the issue's 207 were on a 10-scan window);
 ``--windows`` also measures frame 0 with only the first 2, 3, 4 and 5 scans in the store (issue 22: "over every
-window of the real frames you have").
+window of the real frames you have"), with the reason each missed mover point was missed (``misses``): no
+other scan gave evidence (every one occluded it or saw nothing there), other scans saw it occupied and none saw
+through (it reads as static), or some saw through but too few for the vote (``min_free``) and growth did not
+reach it.
 
     python benchmarks/measure_kitti_fp.py [--sensor hdl64] [--poses dataset kiss-icp] [--geo key=value ...]
     python benchmarks/measure_kitti_fp.py --windows
@@ -49,6 +52,10 @@ def main() -> None:
                 (res,) = preprocess_input(seq, Path(tmp) / "store", sensor=a.sensor, poses=poses, frames=frames)
                 det = GeometricDetector(res.store, params).detect(0)
                 scans = len(res.store)
+            missed = (det.mos != MOS_MOVING) & (gt == MOS_MOVING)
+            f, h = det.n_free[missed], det.n_hit[missed]
+            why = {"no evidence": int(np.sum((f == 0) & (h == 0))), "only hits": int(np.sum((f == 0) & (h > 0))),
+                   f"free < min_free {params.min_free}": int(np.sum(f > 0))}  # fmt: skip
             moving = det.mos == MOS_MOVING
             tp = int(np.count_nonzero(moving & (gt == MOS_MOVING)))
             fp_mask = moving & (gt != MOS_MOVING)
@@ -57,6 +64,7 @@ def main() -> None:
             print(f"{a.sensor} {poses}, frames 0-{scans - 1}: found {tp}/88, false positives {int(fp_mask.sum())}, "
                   f"IoU {100 * iou:.1f} %")  # fmt: skip
             print("   by class: " + ", ".join(f"{k} {v}" for k, v in by.most_common()))
+            print(f"   misses ({int(missed.sum())}): " + ", ".join(f"{k} {v}" for k, v in why.items()))
 
 
 if __name__ == "__main__":
