@@ -1,0 +1,66 @@
+"""Where the geometric method's errors lie around the sensor in labelled stores: misses and false positives by
+azimuth (30-degree bins, scan frame) and false positives by range.
+
+Made for issue 22 part 4: on a rolling-shutter log the deskewed store scores below the same log stored skewed
+(bench_peers.py, OS1-128 table), and the extra errors gather at the sweep's seam, where the first and last columns
+of a sweep were fired a whole sweep apart. Point it at `bench_peers.py`'s stores (``--work``), which keep each
+method's labels under ``predictions-METHOD``. Diagnosis only.
+
+    python benchmarks/bench_peers.py --sensors os1-128-beams --seeds 0 --skews on raw --frames 20 --no-kitti \
+        --no-map --work /tmp/bp0
+    python benchmarks/diagnose_skew.py /tmp/bp0/store-os1-128-beams-0-20-{on,raw}-512
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from sgmos_tools.labels import MOS_MOVING, to_mos
+from sgmos_tools.store import SequenceStore
+from sgmos_tools.store.predictions import read_prediction
+
+AZIMUTH_BINS = np.arange(-180, 181, 30)
+RANGE_BINS = np.array([0.0, 5.0, 10.0, 20.0, 40.0, np.inf])
+
+
+def tally(store: SequenceStore, predictions: Path) -> dict[str, np.ndarray]:
+    """TP / FP / FN totals, FP and FN counts per azimuth bin and FP counts per range bin over every scan."""
+    out = {"totals": np.zeros(3, np.int64), "fp_az": np.zeros(12, np.int64), "fn_az": np.zeros(12, np.int64),
+           "fp_range": np.zeros(5, np.int64)}  # fmt: skip
+    for i, name in enumerate(store.names):
+        labels = store.labels(i)
+        if labels is None:
+            continue
+        gt = to_mos(labels) == MOS_MOVING
+        moving = read_prediction(predictions, name, expected=store.num_points(i)) == 251
+        xyz = store.points(i)[:, :3].astype(np.float64)
+        azimuth = np.degrees(np.arctan2(xyz[:, 1], xyz[:, 0]))
+        fp, fn = moving & ~gt, ~moving & gt
+        out["totals"] += [np.count_nonzero(moving & gt), np.count_nonzero(fp), np.count_nonzero(fn)]
+        out["fp_az"] += np.histogram(azimuth[fp], bins=AZIMUTH_BINS)[0]
+        out["fn_az"] += np.histogram(azimuth[fn], bins=AZIMUTH_BINS)[0]
+        out["fp_range"] += np.histogram(np.linalg.norm(xyz[fp], axis=1), bins=RANGE_BINS)[0]
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("stores", type=Path, nargs="+")
+    ap.add_argument("--method", default="geometric", help="the predictions-METHOD folder to read")
+    a = ap.parse_args()
+    heads = " ".join(f"{lo:>5d}" for lo in AZIMUTH_BINS[:-1])
+    for root in a.stores:
+        t = tally(SequenceStore(root), root / f"predictions-{a.method}")
+        tp, fp, fn = (int(v) for v in t["totals"])
+        print(f"{root.name}: TP {tp}, FP {fp}, FN {fn}, moving IoU {100 * tp / max(tp + fp + fn, 1):.1f} %")
+        print(f"   azimuth from  {heads}")
+        print("   false pos.    " + " ".join(f"{v:5d}" for v in t["fp_az"]))
+        print("   misses        " + " ".join(f"{v:5d}" for v in t["fn_az"]))
+        print("   FP by range 0-5-10-20-40-inf m: " + " ".join(str(int(v)) for v in t["fp_range"]))
+
+
+if __name__ == "__main__":
+    main()
