@@ -4,11 +4,14 @@ azimuth (30-degree bins, scan frame) and false positives by range.
 Made for issue 22 part 4: on a rolling-shutter log the deskewed store scores below the same log stored skewed
 (bench_peers.py, OS1-128 table), and the extra errors gather at the sweep's seam, where the first and last columns
 of a sweep were fired a whole sweep apart. Point it at `bench_peers.py`'s stores (``--work``), which keep each
-method's labels under ``predictions-METHOD``. Diagnosis only.
+method's labels under ``predictions-METHOD``. ``--deskew-error SEED`` first measures how far deskewing with the
+exact poses leaves the points from where the simulator fired them (RMS over every 50th point of every third scan):
+if that is small, the loss is the test's, not the deskewing's. Diagnosis only.
 
     python benchmarks/bench_peers.py --sensors os1-128-beams --seeds 0 --skews on raw --frames 20 --no-kitti \
         --no-map --work /tmp/bp0
     python benchmarks/diagnose_skew.py /tmp/bp0/store-os1-128-beams-0-20-{on,raw}-512
+    python benchmarks/diagnose_skew.py --deskew-error 0 --sensor os1-128-beams
 """
 
 from __future__ import annotations
@@ -46,11 +49,41 @@ def tally(store: SequenceStore, predictions: Path) -> dict[str, np.ndarray]:
     return out
 
 
+def deskew_error(seed: int, sensor: str, frames: int = 20) -> None:
+    """Print, for every third scan of the town of ``seed``, the RMS distance between each point deskewed with the
+    exact poses (the previous and the next interval's twist) and the point the simulator fired, moved exactly."""
+    from sgmos_tools.geometry import invert
+    from sgmos_tools.geometry.deskew import deskew, twist_between
+    from sgmos_tools.sim.lidar import Simulator
+    from sgmos_tools.sim.writer import build_scene
+
+    scene = build_scene(seed, duration=frames / 10.0, actors="frozen")
+    sim = Simulator(scene, sensor, rate=10.0, sweep_motion=True)
+    poses = np.stack([sim.pose(i) for i in range(frames)])
+    origin = invert(scene.ego_pose(0.0))
+    for i in range(1, frames - 1, 3):
+        f = sim.render_frame(i)
+        assert f.point_times is not None  # sweep motion gives every point its time
+        t, p = f.point_times[::50], f.points[::50, :3].astype(np.float64)
+        fired = invert(poses[i]) @ origin @ scene.ego_pose(sim.stamp(i) + t)  # frame at the stamp <- firing frame
+        exact = np.einsum("nij,nj->ni", fired[:, :3, :3], p) + fired[:, :3, 3]
+        row = []
+        before, after = twist_between(poses[i - 1], poses[i], 0.1), twist_between(poses[i], poses[i + 1], 0.1)
+        for name, twist in (("not deskewed", np.zeros(6)), ("previous interval", before), ("next interval", after)):
+            d = deskew(p, t, twist)[:, :3] - exact
+            row.append(f"{name} {100 * np.sqrt(np.mean(np.sum(d * d, axis=1))):.2f} cm")
+        print(f"scan {i}, times {t.min():+.3f} .. {t.max():+.3f} s: " + ", ".join(row))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("stores", type=Path, nargs="+")
+    ap.add_argument("stores", type=Path, nargs="*")
+    ap.add_argument("--deskew-error", type=int, metavar="SEED", help="measure deskewing itself on this town")
+    ap.add_argument("--sensor", default="os1-128-beams", help="for --deskew-error")
     ap.add_argument("--method", default="geometric", help="the predictions-METHOD folder to read")
     a = ap.parse_args()
+    if a.deskew_error is not None:
+        deskew_error(a.deskew_error, a.sensor)
     heads = " ".join(f"{lo:>5d}" for lo in AZIMUTH_BINS[:-1])
     for root in a.stores:
         t = tally(SequenceStore(root), root / f"predictions-{a.method}")
