@@ -19,6 +19,7 @@ from ..geometry import invert, relative_pose
 from ..labels import MOS_MOVING, MOS_STATIC
 from ..sensors.model import Sensor
 from ..store.reader import SequenceStore
+from .firing import column_frames
 from .grow import grow_3d, grow_region
 from .normals import point_geometry, range_image_normals
 from .params import GeometricParams, neighbours
@@ -85,6 +86,7 @@ class GeometricDetector:
         self._cache_size = max(cache, 1)
         self._pairs: OrderedDict[tuple[int, int], np.ndarray] = OrderedDict()  # (a, b), a < b -> refined T_b<-a
         self._samples: OrderedDict[int, np.ndarray] = OrderedDict()
+        self._firing: OrderedDict[int, tuple[np.ndarray, np.ndarray] | tuple[()]] = OrderedDict()
         self._lock = threading.Lock()  # `detect` of several scans may run at once, in threads, on one detector
 
     def _cached(self, cache: OrderedDict, key: Any) -> Any:
@@ -173,6 +175,22 @@ class GeometricDetector:
             self._keep(self._cache, i, img, self._cache_size)
         return img
 
+    def firing(self, i: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """(range image of scan i as fired (H, W) float32, its columns' firing frames <- its reference frame
+        (W, 4, 4)) when scan i was deskewed and ``firing_poses`` is on; None: scan i is read as stored."""
+        if not self.params.firing_poses or not self.store.is_deskewed(i):
+            return None
+        hit = self._cached(self._firing, i)
+        if hit is None:
+            from ..projection import project
+
+            fired = self.store.raw_points(i)
+            proj = project(fired, self.store.sensor)
+            frames = column_frames(fired[:, :3], self.store.points(i)[:, :3], proj.col, self.store.sensor.W)
+            hit = (np.ascontiguousarray(proj.image[0], dtype=np.float32), frames)
+            self._keep(self._firing, i, hit, self._cache_size)
+        return hit or None
+
     def states(self, t: int, xyz: np.ndarray, normals: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, ...]:
         """(offsets (K,), states (K, N) int8 NONE/FREE/HIT) of scan t's points against each neighbouring scan,
         one pair at a time (the reference for `counts`)."""
@@ -180,9 +198,10 @@ class GeometricDetector:
         js = neighbours(t, len(store), self.params)
         out = np.zeros((len(js), xyz.shape[0]), dtype=np.int8)
         for k, j in enumerate(js):
-            # takes scan t's points into scan j's frame
-            out[k] = classify(xyz, normals, active, self.relative(t, j), self.ranges(j), store.sensor,
-                              **self._test_kwargs(t))  # fmt: skip
+            T = self.relative(t, j)  # takes scan t's points into scan j's frame
+            fired = self.firing(j)
+            ranges, columns = (self.ranges(j), None) if fired is None else (fired[0], fired[1] @ T)
+            out[k] = classify(xyz, normals, active, T, ranges, store.sensor, columns, **self._test_kwargs(t))
         return np.asarray(js, dtype=np.int64) - t, out
 
     def half_cols(self, t: int) -> int:
@@ -212,21 +231,29 @@ class GeometricDetector:
     def counts(self, t: int, xyz: np.ndarray, normals: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, ...]:
         """(n_free, n_hit), each (len(vote_from), N): the FREE / HIT counts of `states` per vote band, computed in
         one parallel pass over all neighbouring scans (the fast path of `detect`)."""
-        Ts, ranges, band_of, n_bands = self._query_stack(t)
-        return count_states(xyz, normals, active, Ts, ranges, band_of, n_bands, self.store.sensor,
+        Ts, ranges, band_of, n_bands, columns, rolling = self._query_stack(t)
+        return count_states(xyz, normals, active, Ts, ranges, band_of, n_bands, self.store.sensor, columns, rolling,
                             **self._test_kwargs(t))  # fmt: skip
 
-    def _query_stack(self, t: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-        """(poses T_j<-t (K, 4, 4), range images (K, H, W), vote bands reached by each, band count) of scan t's
-        K neighbours j, as `count_states` takes them (refining the pairs not yet refined)."""
+    def _query_stack(self, t: int) -> tuple[Any, ...]:
+        """(poses T_j<-t (K, 4, 4), range images (K, H, W), vote bands reached by each, band count, firing poses
+        (K, W, 4, 4) or None, rolling (K,) bool or None) of scan t's K neighbours j, as `count_states` takes them
+        (refining the pairs not yet refined); a deskewed neighbour is read as fired (`firing`)."""
         js = neighbours(t, len(self.store), self.params)
         bands = np.asarray(sorted(set(self.params.vote_from)), dtype=np.int64)
         offsets = np.abs(np.asarray(js, dtype=np.int64) - t)
         band_of = np.searchsorted(bands, offsets, side="right")  # how many bands' "at least m apart" it meets
         Ts = np.stack([self.relative(t, j) for j in js]) if js else np.zeros((0, 4, 4))
         sensor = self.store.sensor
-        ranges = np.stack([self.ranges(j) for j in js]) if js else np.zeros((0, sensor.H, sensor.W), np.float32)
-        return Ts, ranges, band_of, len(bands)
+        fired = [self.firing(j) for j in js]
+        images = [self.ranges(j) if f is None else f[0] for j, f in zip(js, fired, strict=True)]
+        ranges = np.stack(images) if js else np.zeros((0, sensor.H, sensor.W), np.float32)
+        if all(f is None for f in fired):
+            return Ts, ranges, band_of, len(bands), None, None
+        rolling = np.array([f is not None for f in fired])
+        columns = np.stack([np.broadcast_to(T, (sensor.W, 4, 4)) if f is None else f[1] @ T
+                            for f, T in zip(fired, Ts, strict=True)])  # fmt: skip
+        return Ts, ranges, band_of, len(bands), columns, rolling
 
     def states_counts(self, offsets: np.ndarray, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(n_free, n_hit) per vote band from per-scan `states`: the reference the fused `counts` must equal."""

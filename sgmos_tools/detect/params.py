@@ -43,6 +43,7 @@ class GeometricParams:
     free_ratio: float = 0.5
     vote_from: tuple[int, ...] = (1, 5)  # also vote over only the scans at least this far apart (slow movers)
     refine_poses: bool = True  # point-to-plane ICP of every pair of scans before the test (odometry error)
+    firing_poses: bool = False  # read a deskewed query as fired: its skewed image, each column from its own pose
     refine_points: int = 3000  # target points used for it
     grow: bool = True  # region growing from moving seeds over connected pixels of similar range
     grow_tau0: float = 0.15

@@ -3,6 +3,11 @@
 For each point p of the target scan, moved into the query scan's frame, the query's ranges in a window around p's
 pixel decide FREE (the query beam passed clearly beyond p), HIT (a return within tau of p) or NONE (occluded, no
 return, outside the field of view, too near, too grazing): absence of evidence is never motion.
+
+A rolling-shutter query (a deskewed scan) is read as its sensor fired it: its skewed range image, each column with
+the pose of that column's firing (``columns``: query-column frame <- target, one per column). A point first finds
+its column through the scan's reference pose, then is tested from that column's pose; a deskewed image read as if
+cast from one pose has rays at the sweep's seam that never passed where it says (issue 22, part 4).
 """
 
 from __future__ import annotations
@@ -187,6 +192,45 @@ def _point_state(
 
 
 @numba.njit(cache=True, nogil=True)
+def _point_state_columns(
+    x: float,
+    y: float,
+    z: float,
+    nx: float,
+    ny: float,
+    nz: float,
+    T: np.ndarray,
+    columns: np.ndarray,
+    origins: np.ndarray,
+    ranges: np.ndarray,
+    c: VisibilityTest,
+) -> int:  # pragma: no cover - compiled
+    """`_point_state` against a rolling-shutter query: the column the point falls in through the reference pose T
+    picks a firing pose, the column it falls in from there the one it is tested from (``columns[col]``, its origin
+    ``origins[col]``): the second step finds the column whose own firing saw the point."""
+    H, W = ranges.shape
+    col = 0
+    for step in range(2):
+        qx, qy, qz = apply_rigid(x, y, z, rigid_rows(T if step == 0 else columns[col]))
+        _, _, u, valid = _pixel(qx, qy, qz, c.fov_up_ext, c.fov_down_ext, H + 2, W, 0.0, c.max_range)
+        if not valid:
+            return 0
+        col = min(max(int(u), 0), W - 1)
+    return _point_state(x, y, z, nx, ny, nz, columns[col], origins[col, 0], origins[col, 1], origins[col, 2],
+                        ranges, c)  # fmt: skip
+
+
+@numba.njit(cache=True, nogil=True)
+def _column_origins(columns: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """(..., 3) origins in the target frame of (..., 4, 4) query-column <- target poses."""
+    flat = columns.reshape(-1, 4, 4)
+    out = np.empty((flat.shape[0], 3))
+    for i in range(flat.shape[0]):
+        out[i, 0], out[i, 1], out[i, 2] = _origin(flat[i])
+    return out.reshape((*columns.shape[:-2], 3))
+
+
+@numba.njit(cache=True, nogil=True)
 def _origin(T: np.ndarray) -> tuple[float, float, float]:  # pragma: no cover - compiled
     """The query sensor's origin in the target frame: -R^T t."""
     ox = -(T[0, 0] * T[0, 3] + T[1, 0] * T[1, 3] + T[2, 0] * T[2, 3])
@@ -202,16 +246,24 @@ def visibility_kernel(
     active: np.ndarray,
     T: np.ndarray,
     ranges: np.ndarray,
+    columns: np.ndarray,
+    rolling: bool,
     c: VisibilityTest,
     out: np.ndarray,
 ) -> None:  # pragma: no cover - compiled
-    """Classify every active point (xyz, target frame) against query ranges (H, W); T: query <- target."""
+    """Classify every active point (xyz, target frame) against query ranges (H, W); T: query <- target;
+    ``rolling``: test from the firing poses ``columns`` (W, 4, 4), see the module doc."""
     ox, oy, oz = _origin(T)
+    origins = _column_origins(columns)
     for i in range(xyz.shape[0]):
         out[i] = 0
-        if active[i]:
-            out[i] = _point_state(xyz[i, 0], xyz[i, 1], xyz[i, 2], normals[i, 0], normals[i, 1], normals[i, 2], T,
-                                  ox, oy, oz, ranges, c)  # fmt: skip
+        if not active[i]:
+            continue
+        x, y, z, nx, ny, nz = xyz[i, 0], xyz[i, 1], xyz[i, 2], normals[i, 0], normals[i, 1], normals[i, 2]
+        if rolling:
+            out[i] = _point_state_columns(x, y, z, nx, ny, nz, T, columns, origins, ranges, c)
+        else:
+            out[i] = _point_state(x, y, z, nx, ny, nz, T, ox, oy, oz, ranges, c)
 
 
 @numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
@@ -221,12 +273,15 @@ def visibility_counts_kernel(
     active: np.ndarray,
     Ts: np.ndarray,
     ranges: np.ndarray,
+    columns: np.ndarray,
+    rolling: np.ndarray,
     band_of: np.ndarray,
     c: VisibilityTest,
     n_free: np.ndarray,
     n_hit: np.ndarray,
 ) -> None:  # pragma: no cover - compiled
-    """FREE / HIT counts of every active point against K query scans (Ts (K, 4, 4), ranges (K, H, W)).
+    """FREE / HIT counts of every active point against K query scans (Ts (K, 4, 4), ranges (K, H, W)); a query
+    with ``rolling[k]`` is tested from its firing poses ``columns[k]`` (K, W, 4, 4; see the module doc).
 
     n_free / n_hit (B, N): band b counts the scans k with band_of[k] >= b (band_of: how many vote bands the scan's
     offset reaches). Points run in parallel; each writes only its own counts, so the result is thread-count free.
@@ -239,6 +294,7 @@ def visibility_counts_kernel(
     for k in range(K):
         ox, oy, oz = _origin(Ts[k])
         origins[k, 0], origins[k, 1], origins[k, 2] = ox, oy, oz
+    col_origins = _column_origins(columns)
     N = xyz.shape[0]
     # flat views and slices indexed from 0: a constant stride and a provably non-negative index (no wraparound
     # select) let LLVM vectorise pass 1 below
@@ -256,6 +312,7 @@ def visibility_counts_kernel(
         grazing = np.empty(n, dtype=np.bool_)
         todo = np.empty(n, dtype=np.int8)
         hits = np.empty(n, dtype=np.int16)
+        fired = np.empty((n, 3))  # a rolling query's firing origin of each point's column (target frame)
         sub = flat[3 * lo : 3 * hi]
         sub_n = flat_n[3 * lo : 3 * hi]
         act = active[lo:hi]
@@ -267,10 +324,38 @@ def visibility_counts_kernel(
             img = ranges[k]
             flat_img = img.reshape(-1)  # indexed by unsigned pixel numbers below: no negative-index select
             ox, oy, oz = origins[k, 0], origins[k, 1], origins[k, 2]
+            roll = rolling[k]
             # pass 1, vectorised: each point's query range, pixel (branch-free angles) and tau; a point within
             # GUARD pixels of a pixel edge is left to libm (todo 2), so every pixel is the reference's
             # (numba_fast.py); todo 1: inside the image, to test
-            for j in range(n):
+            for j in range(n if roll else 0):  # a rolling query: the column's firing pose, then the same
+                x, y, z = sub[3 * j], sub[3 * j + 1], sub[3 * j + 2]
+                qx, qy, qz = apply_rigid(x, y, z, m)
+                r, v, u, valid = fast_uv(qx, qy, qz, c.fov_up_ext, c.fov_down_ext, H + 2, W, 0.0, c.max_range)
+                rr, cc, near = floor_uv(v, u, H + 2, W)
+                qx, qy, qz = apply_rigid(x, y, z, rigid_rows(columns[k, cc]))
+                r, v, u, valid1 = fast_uv(qx, qy, qz, c.fov_up_ext, c.fov_down_ext, H + 2, W, 0.0, c.max_range)
+                rr, cc, near1 = floor_uv(v, u, H + 2, W)
+                px, py, pz = col_origins[k, cc, 0], col_origins[k, cc, 1], col_origins[k, cc, 2]
+                qx, qy, qz = apply_rigid(x, y, z, rigid_rows(columns[k, cc]))
+                r, v, u, valid2 = fast_uv(qx, qy, qz, c.fov_up_ext, c.fov_down_ext, H + 2, W, 0.0, c.max_range)
+                rr, cc, near2 = floor_uv(v, u, H + 2, W)
+                valid &= valid1
+                near |= near1
+                rr -= np.int32(1)
+                tau, graze = _tau(x, y, z, np.float64(sub_n[3 * j]), np.float64(sub_n[3 * j + 1]),
+                                  np.float64(sub_n[3 * j + 2]), px, py, pz, max(r, 1e-12), c)  # fmt: skip
+                seen = valid & valid2 & act[j]
+                near |= near2
+                inside = seen & ~near & (r >= ego) & (rr >= 0) & (rr < H)
+                rng[j] = r
+                rows[j] = min(max(rr, 0), H - 1)
+                cols[j] = cc
+                taus[j] = tau
+                grazing[j] = graze
+                fired[j, 0], fired[j, 1], fired[j, 2] = px, py, pz
+                todo[j] = np.int8(2) if seen & near else (np.int8(1) if inside else np.int8(0))
+            for j in range(0 if roll else n):
                 x, y, z = sub[3 * j], sub[3 * j + 1], sub[3 * j + 2]
                 qx, qy, qz = apply_rigid(x, y, z, m)
                 r, v, u, valid = fast_uv(qx, qy, qz, c.fov_up_ext, c.fov_down_ext, H + 2, W, 0.0, c.max_range)
@@ -302,9 +387,15 @@ def visibility_counts_kernel(
                     continue
                 i = lo + j
                 x, y, z = xyz[i, 0], xyz[i, 1], xyz[i, 2]
-                if todo[j] == 2:  # near a pixel edge: the reference path, libm's pixel and all
+                if todo[j] == 2 and roll:  # near a pixel edge: the reference path, libm's pixel and all
+                    st = _point_state_columns(x, y, z, normals[i, 0], normals[i, 1], normals[i, 2], Ts[k],
+                                              columns[k], col_origins[k], img, c)  # fmt: skip
+                elif todo[j] == 2:
                     st = _point_state(x, y, z, normals[i, 0], normals[i, 1], normals[i, 2], Ts[k], ox, oy, oz, img,
                                       c)  # fmt: skip
+                elif roll:
+                    st = _state_at(x, y, z, fired[j, 0], fired[j, 1], fired[j, 2], rng[j], rows[j], cols[j],
+                                   taus[j], grazing[j], img, c)  # fmt: skip
                 else:
                     st = _state_at(x, y, z, ox, oy, oz, rng[j], rows[j], cols[j], taus[j], grazing[j], img, c)
                 if st == 1:
@@ -357,9 +448,11 @@ def classify(
     T_query_target: np.ndarray,
     query_ranges: np.ndarray,
     sensor: Sensor,
+    columns: np.ndarray | None = None,
     **test: float,
 ) -> np.ndarray:
-    """(N,) int8 NONE / FREE / HIT of target points against one query range image; ``test``: the keywords of
+    """(N,) int8 NONE / FREE / HIT of target points against one query range image (``columns``: a rolling-shutter
+    query's (W, 4, 4) firing poses, query-column frame <- target, see the module doc); ``test``: the keywords of
     `kernel_constants` (half_rows, half_cols, tau0, tau_rel, beam_scale, max_incidence, default_incidence, ego_range,
     and optionally max_view_change in degrees and lateral_margin in metres: a query that sees the point from a
     direction turned further than max_view_change from the target scan's counts a return within tau up to
@@ -372,8 +465,16 @@ def classify(
     T = native_array(T_query_target, "visibility pose", dtype=np.float64, shape=(4, 4), finite=True)
     ranges = native_array(query_ranges, "visibility range image", dtype=np.float32, shape=(sensor.H, sensor.W))
     out = np.zeros(xyz.shape[0], dtype=np.int8)
-    visibility_kernel(xyz, normals, active, T, ranges, c, out)
+    cols = _checked_columns(None if columns is None else columns[None], 1, sensor.W)
+    visibility_kernel(xyz, normals, active, T, ranges, cols[0], columns is not None, c, out)
     return out
+
+
+def _checked_columns(columns: np.ndarray | None, K: int, W: int) -> np.ndarray:
+    """(K, W, 4, 4) finite firing poses for the kernels, or a (K, 1, 4, 4) placeholder they never read (None)."""
+    if columns is None:
+        return np.zeros((K, 1, 4, 4))
+    return native_array(columns, "visibility column poses", dtype=np.float64, shape=(K, W, 4, 4), finite=True)
 
 
 def count_states(
@@ -385,10 +486,13 @@ def count_states(
     band_of: np.ndarray,
     n_bands: int,
     sensor: Sensor,
+    columns: np.ndarray | None = None,
+    rolling: np.ndarray | None = None,
     **test: float,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(n_free, n_hit), each (n_bands, N) int16: `classify` against K query scans at once, counted per vote band
-    (scan k counts in bands 0 .. band_of[k]-1), without the (K, N) states in between; both cores used."""
+    (scan k counts in bands 0 .. band_of[k]-1), without the (K, N) states in between; both cores used.
+    ``columns`` (K, W, 4, 4) with ``rolling`` (K,) bool: the firing poses of the rolling-shutter queries."""
     c = kernel_constants(sensor, **test)  # type: ignore[arg-type]
     n = xyz.shape[0]
     n_free = np.zeros((n_bands, n), dtype=np.int16)
@@ -398,12 +502,15 @@ def count_states(
     # the kernel indexes the query images by the sensor's pixel of each point, without bounds checks
     xyz = native_array(xyz, "visibility points", dtype=np.float64, shape=(None, 3))
     K = len(Ts)
+    rolls = np.zeros(K, dtype=np.bool_) if columns is None or rolling is None else rolling
     visibility_counts_kernel(
         xyz,
         native_array(normals, "visibility normals", dtype=np.float32, shape=(n, 3)),
         native_array(active, "visibility mask", dtype=np.bool_, shape=(n,)),
         native_array(Ts, "visibility poses", dtype=np.float64, shape=(K, 4, 4), finite=True),
         native_array(query_ranges, "visibility range images", dtype=np.float32, shape=(K, sensor.H, sensor.W)),
+        _checked_columns(columns, K, sensor.W),
+        native_array(rolls, "rolling queries", dtype=np.bool_, shape=(K,)),
         native_array(band_of, "vote bands", dtype=np.int64, shape=(K,)),
         c,
         n_free,

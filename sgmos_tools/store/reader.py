@@ -198,6 +198,11 @@ class SequenceStore:
             return self.points(i)
         return np.frombuffer(self._raw("raw_points", i), dtype="<f4").reshape(-1, 4).copy()
 
+    def is_deskewed(self, i: int) -> bool:
+        """Whether scan i was deskewed (its points as the sensor reported them are kept in ``raw_points``)."""
+        path, rel = self._scan_path("raw_points", i)
+        return path.is_file() or rel in self.records
+
     def point_times(self, i: int) -> np.ndarray | None:
         """Per-point times of scan i (seconds relative to its stamp), or None when it has none usable."""
         path = self._file("point_times", i, ".npy")
