@@ -6,12 +6,15 @@ Made for issue 22 part 4: on a rolling-shutter log the deskewed store scores bel
 of a sweep were fired a whole sweep apart. Point it at `bench_peers.py`'s stores (``--work``), which keep each
 method's labels under ``predictions-METHOD``. ``--deskew-error SEED`` first measures how far deskewing with the
 exact poses leaves the points from where the simulator fired them (RMS over every 50th point of every third scan):
-if that is small, the loss is the test's, not the deskewing's. Diagnosis only.
+if that is small, the loss is the test's, not the deskewing's. ``--firing`` instead labels each store afresh with
+``firing_poses`` off and on (deskewed neighbours read as fired) and prints moving IoU / precision / recall of
+both. Diagnosis only.
 
     python benchmarks/bench_peers.py --sensors os1-128-beams --seeds 0 --skews on raw --frames 20 --no-kitti \
         --no-map --work /tmp/bp0
     python benchmarks/diagnose_skew.py /tmp/bp0/store-os1-128-beams-0-20-{on,raw}-512
     python benchmarks/diagnose_skew.py --deskew-error 0 --sensor os1-128-beams
+    python benchmarks/diagnose_skew.py --firing /tmp/bp0/store-os1-128-beams-0-20-on-512
 """
 
 from __future__ import annotations
@@ -75,17 +78,42 @@ def deskew_error(seed: int, sensor: str, frames: int = 20) -> None:
         print(f"scan {i}, times {t.min():+.3f} .. {t.max():+.3f} s: " + ", ".join(row))
 
 
+def firing_on_off(store: SequenceStore) -> str:
+    """Moving IoU / precision / recall over every labelled scan with ``firing_poses`` off, then on."""
+    from sgmos_tools.detect import GeometricDetector, GeometricParams
+
+    out = []
+    for on in (False, True):
+        det = GeometricDetector(store, GeometricParams(firing_poses=on))
+        tp = fp = fn = 0
+        for i in range(len(store)):
+            labels = store.labels(i)
+            if labels is None:
+                continue
+            gt, moving = to_mos(labels) == MOS_MOVING, det.detect(i).moving
+            tp += int(np.count_nonzero(moving & gt))
+            fp += int(np.count_nonzero(moving & ~gt))
+            fn += int(np.count_nonzero(~moving & gt))
+        out.append(f"{'on' if on else 'off'}: moving IoU {100 * tp / max(tp + fp + fn, 1):.1f} %, precision "
+                   f"{100 * tp / max(tp + fp, 1):.1f} %, recall {100 * tp / max(tp + fn, 1):.1f} %")  # fmt: skip
+    return "firing poses " + " | ".join(out)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("stores", type=Path, nargs="*")
     ap.add_argument("--deskew-error", type=int, metavar="SEED", help="measure deskewing itself on this town")
     ap.add_argument("--sensor", default="os1-128-beams", help="for --deskew-error")
+    ap.add_argument("--firing", action="store_true", help="firing_poses off and on instead of the histograms")
     ap.add_argument("--method", default="geometric", help="the predictions-METHOD folder to read")
     a = ap.parse_args()
     if a.deskew_error is not None:
         deskew_error(a.deskew_error, a.sensor)
     heads = " ".join(f"{lo:>5d}" for lo in AZIMUTH_BINS[:-1])
     for root in a.stores:
+        if a.firing:
+            print(f"{root.name}: {firing_on_off(SequenceStore(root))}", flush=True)
+            continue
         t = tally(SequenceStore(root), root / f"predictions-{a.method}")
         tp, fp, fn = (int(v) for v in t["totals"])
         print(f"{root.name}: TP {tp}, FP {fp}, FN {fn}, moving IoU {100 * tp / max(tp + fp + fn, 1):.1f} %")
