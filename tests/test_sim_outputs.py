@@ -176,3 +176,20 @@ def test_mcap_with_sweep_motion_carries_per_point_times(tmp_path):
         assert [f.name for f in msg.fields] == ["x", "y", "z", "intensity", "t", "label"]
         np.testing.assert_array_equal(arr["t"], frame.point_times.astype(np.float32))
         np.testing.assert_array_equal(arr["label"], frame.labels)
+
+
+def test_a_simulated_log_alone_declares_the_sensor_that_fired_it(tmp_path):
+    # `simulate --format mcap` writes no KITTI folder; its sim.json beside the log names the beam table, so a
+    # user's `run drive.mcap` (no --sensor) projects with it instead of the hdl64 default
+    from sgmos_tools.pipelines.preprocess import preprocess_input
+    from sgmos_tools.sensors import get_sensor
+    from sgmos_tools.sensors.declared import data_sensor
+
+    out = tmp_path / "log"
+    write_sequence(out, frames=2, sensor="os1-64-beams", seed=1, fmt="mcap")
+    declared = data_sensor(out / "sim.mcap")
+    assert declared is not None and declared[1] == out / "sim.json"
+    table = get_sensor("os1-64-beams")
+    assert (declared[0].H, declared[0].W, declared[0].beams) == (table.H, table.W, table.beams)
+    (res,) = preprocess_input(out / "sim.mcap", tmp_path / "store", poses_topic="/pose", workers=1)
+    assert (res.store.sensor.H, res.store.sensor.W) == (table.H, table.W)

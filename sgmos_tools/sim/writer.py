@@ -213,6 +213,12 @@ def write_sequence(
     }
     if kitti is not None:
         summary["sequence"] = str(kitti.finish(poses, stamps, scene.describe()))
+    elif mcap_path is not None:
+        # a log alone declares its sensor too (sensors/declared.py reads OUT/sim.json), so that `run drive.mcap`
+        # projects with the table that fired it, not the hdl64 default; written once the log is complete
+        params = {**sim_params(sim, frames), **({"pose_noise": noise_doc} if noise_doc is not None else {})}
+        doc = {"params": params, "complete": True, "scene": scene.describe(), "log": mcap_path.name}
+        atomic_write_text(out / "sim.json", json.dumps(doc, indent=1, sort_keys=True) + "\n")
     return summary
 
 
