@@ -195,6 +195,20 @@ def _done_counts(store: SequenceStore, out: Path, tasks: list[Task]) -> tuple[in
     return moving, total
 
 
+def _too_short(stores: list[Any], geometric: dict[str, Any]) -> list[str]:
+    """A warning per store too short for the geometric method to label anything moving: a point is moving only
+    when ``min_free`` other scans saw through it (real KITTI frame 0 with two scans: 0 of 88 movers)."""
+    from sgmos_tools.detect import GeometricParams
+
+    need = GeometricParams.from_kwargs(**geometric).min_free
+    return [
+        f"{s.root}: {len(s)} scan(s); the geometric method labels a point moving only when {need} other scans saw "
+        f"through it, so this sequence gets no moving labels (give it {need + 1} scans or more)"
+        for s in stores
+        if len(s) <= need
+    ]
+
+
 def _method(method: str | None, model: str | Path | None, geometric: dict[str, Any] | None) -> str:
     """The segmentation method asked for, checked against the options that only one method reads."""
     method = method or ("network" if model is not None else "geometric")
@@ -260,6 +274,8 @@ def run_all(
     pre_kw: dict[str, Any] = dict(sensor=sensor, poses=poses, sequences=sequences, topic=topic, poses_topic=poses_topic)
     pre_kw |= dict(frames=frames, workers=workers, residuals=residuals)
     stores, pre_sec, warnings = _stores(input, out, pre_kw, force, progress, executor)
+    if method == "geometric":
+        warnings += _too_short(stores, geometric or {})
     chunk = default_chunk(executor, chunk)
 
     # stage 2: labels, every store's tasks in one list so that the executor spreads them all

@@ -99,3 +99,14 @@ def test_run_reports_bad_input_in_one_line(tmp_path):
     r = runner.invoke(app, ["run", str(tmp_path / "missing.mcap"), "--out", str(tmp_path / "o")])
     assert r.exit_code == 2
     assert "not found" in r.output and "Traceback" not in r.output
+
+
+def test_run_warns_when_a_sequence_is_too_short_for_the_geometric_method(sim_seq, tmp_path):
+    # two scans: no point can have two other scans that saw through it, so nothing can come out moving; say so
+    args = ["--sensor", "hdl64-512", "--poses", "dataset", "--no-map"]
+    short = _run([str(sim_seq), "--out", str(tmp_path / "short"), "--frames", "0:2", *args])
+    assert short["sequences"][0]["scans"] == 2 and short["sequences"][0]["moving_points"] == 0
+    (w,) = [w for w in short["warnings"] if "gets no moving labels" in w]
+    assert "2 scan(s)" in w and "3 scans or more" in w
+    enough = _run([str(sim_seq), "--out", str(tmp_path / "enough"), "--frames", "0:3", *args])
+    assert not any("gets no moving labels" in w for w in enough["warnings"])
