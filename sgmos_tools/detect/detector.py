@@ -86,7 +86,7 @@ class GeometricDetector:
         self._cache_size = max(cache, 1)
         self._pairs: OrderedDict[tuple[int, int], np.ndarray] = OrderedDict()  # (a, b), a < b -> refined T_b<-a
         self._samples: OrderedDict[int, np.ndarray] = OrderedDict()
-        self._firing: OrderedDict[int, tuple[np.ndarray, np.ndarray] | tuple[()]] = OrderedDict()
+        self._firing: OrderedDict[int, tuple[np.ndarray, np.ndarray]] = OrderedDict()
         self._lock = threading.Lock()  # `detect` of several scans may run at once, in threads, on one detector
 
     def _cached(self, cache: OrderedDict, key: Any) -> Any:
@@ -189,7 +189,7 @@ class GeometricDetector:
             frames = column_frames(fired[:, :3], self.store.points(i)[:, :3], proj.col, self.store.sensor.W)
             hit = (np.ascontiguousarray(proj.image[0], dtype=np.float32), frames)
             self._keep(self._firing, i, hit, self._cache_size)
-        return hit or None
+        return hit
 
     def states(self, t: int, xyz: np.ndarray, normals: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, ...]:
         """(offsets (K,), states (K, N) int8 NONE/FREE/HIT) of scan t's points against each neighbouring scan,

@@ -96,7 +96,7 @@ class KittiSequenceWriter:
         pose_noise: dict[str, Any] | None = None,
     ) -> None:
         self.dir = Path(out) / "sequences" / "00"
-        self.params = {**sim_params(sim, frames), **({"pose_noise": pose_noise} if pose_noise is not None else {})}
+        self.params = recorded_params(sim, frames, pose_noise)
         self.resume = check_params(self.dir / "sim.json", self.params, force)
         (self.dir / "velodyne").mkdir(parents=True, exist_ok=True)
         (self.dir / "labels").mkdir(parents=True, exist_ok=True)
@@ -126,7 +126,17 @@ class KittiSequenceWriter:
         return self.dir
 
     def _write_meta(self, doc: dict[str, Any]) -> None:
-        atomic_write_text(self.dir / "sim.json", json.dumps(doc, indent=1, sort_keys=True) + "\n")
+        write_sim_json(self.dir / "sim.json", doc)
+
+
+def recorded_params(sim: Simulator, frames: int, pose_noise: dict[str, Any] | None) -> dict[str, Any]:
+    """`sim_params` plus the pose noise asked for: the ``params`` a sim.json records."""
+    return {**sim_params(sim, frames), **({"pose_noise": pose_noise} if pose_noise is not None else {})}
+
+
+def write_sim_json(path: Path, doc: dict[str, Any]) -> None:
+    """Write a sim.json (atomically: a reader never sees half of one)."""
+    atomic_write_text(path, json.dumps(doc, indent=1, sort_keys=True) + "\n")
 
 
 def check_sequence_args(
@@ -216,9 +226,9 @@ def write_sequence(
     elif mcap_path is not None:
         # a log alone declares its sensor too (sensors/declared.py reads OUT/sim.json), so that `run drive.mcap`
         # projects with the table that fired it, not the hdl64 default; written once the log is complete
-        params = {**sim_params(sim, frames), **({"pose_noise": noise_doc} if noise_doc is not None else {})}
-        doc = {"params": params, "complete": True, "scene": scene.describe(), "log": mcap_path.name}
-        atomic_write_text(out / "sim.json", json.dumps(doc, indent=1, sort_keys=True) + "\n")
+        doc = {"params": recorded_params(sim, frames, noise_doc), "complete": True, "scene": scene.describe(),
+               "log": mcap_path.name}  # fmt: skip
+        write_sim_json(out / "sim.json", doc)
     return summary
 
 
