@@ -106,6 +106,22 @@ def test_free_composition_and_bad_ones() -> None:
         get_variant("r0+f0", semantic="none")
     with pytest.raises(ConfigError, match="unknown MOS input"):
         get_variant("r0+f9")
+    s = get_variant("r0+sresidual+f0+fk", residuals=3)
+    assert s.mos_channels() == 5 + 3 + 20 + 20 and s.loaded_scans == 4
+    assert get_variant("r0+sresidual").residuals == 1
+    with pytest.raises(ConfigError, match="go together"):
+        get_variant("sgmos", residuals=2)
+
+
+def test_signed_residual_input_is_the_signed_images() -> None:
+    """``sresidual`` feeds the MOS module the signed residuals, not the unsigned ones the cache holds."""
+    model = SGMOS(TINY, variant=get_variant("r0+sresidual", residuals=2), width=4).eval()
+    r, T = _inputs(model.n_scans)
+    with torch.no_grad():
+        got = model.mos_input(r, T)
+    signed = residual_images(r, T, 2, TINY, signed=True)
+    torch.testing.assert_close(got, torch.cat([model.normalise(r[:, 0]), signed], dim=1))
+    assert (signed < 0).any() and not torch.equal(signed, residual_images(r, T, 2, TINY))
 
 
 class FarIsCar(torch.nn.Module):

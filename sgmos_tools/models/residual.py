@@ -1,4 +1,5 @@
-"""LMNet residual images in torch (training time, after augmentation): |r0 - r_k->0| / r0 on pixels valid in both.
+"""LMNet residual images in torch (training time, after augmentation): |r0 - r_k->0| / r0 on pixels valid in both,
+or signed, (r_k->0 - r0) / r0 clipped to [-1, 1]: positive where the current point lies in space scan k saw through.
 
 Scan k's points (the x, y, z of its range image) are moved into the current frame by T_k^0, rounded to float32
 (as a stored scan is) and re-projected with the one projection formula through ASA's collision rule (nearest range
@@ -26,14 +27,18 @@ def reprojected_range(image: torch.Tensor, T: torch.Tensor, sensor: Sensor) -> t
     return rk0[:, 0], got
 
 
-def residual_images(ranges: torch.Tensor, rel_poses: torch.Tensor, n: int, sensor: Sensor) -> torch.Tensor:
-    """(B, n, H, W) residuals of scans 1..n of ``ranges`` (B, S, 5, H, W) against scan 0; rel_poses[:, k-1] = T_k^0."""
+def residual_images(
+    ranges: torch.Tensor, rel_poses: torch.Tensor, n: int, sensor: Sensor, *, signed: bool = False
+) -> torch.Tensor:
+    """(B, n, H, W) residuals of scans 1..n of ``ranges`` (B, S, 5, H, W) against scan 0; rel_poses[:, k-1] = T_k^0;
+    ``signed`` keeps which side of the current point scan k's surface lay."""
     r0 = ranges[:, 0, 0].to(torch.float32)
     valid0 = r0 > 0
     out = []
     for k in range(1, n + 1):
         rk0, got = reprojected_range(ranges[:, k], rel_poses[:, k - 1], sensor)
         both = valid0 & got
-        res = (r0 - rk0).abs() / torch.where(both, r0, torch.ones_like(r0))
+        den = torch.where(both, r0, torch.ones_like(r0))
+        res = ((rk0 - r0) / den).clamp(-1.0, 1.0) if signed else (r0 - rk0).abs() / den
         out.append(torch.where(both, res, torch.zeros_like(res)))
     return torch.stack(out, dim=1).to(ranges.dtype)

@@ -182,6 +182,8 @@ class SGMOS(nn.Module):
                 parts.append(self.normalise(ranges[:, 0]))
             elif name == "residual":
                 parts.append(self._residuals(ranges, rel_poses, residuals))
+            elif name == "sresidual":  # computed here always: the stores cache the unsigned ones only
+                parts.append(residual_images(ranges, rel_poses, v.residuals, self.sensor, signed=True))
             else:
                 assert feats is not None
                 if name == "f0":
