@@ -183,6 +183,10 @@ def _demo_report(d: dict[str, Any]) -> str:
             cells.append(cell)
         name = r["sensor"] + ("" if r["in_training"] else " (sensor held out)")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    if "pooled" in d:  # every sensor's points together (reports written before it lack the row)
+        cells = [" / ".join(f"{100 * d['pooled'][lb][k]:.1f}" for k in ("iou_moving", "precision", "recall"))
+                 for lb in labels]  # fmt: skip
+        lines.append("| **all sensors, pooled** | " + " | ".join(cells) + " |")
     return "\n".join(lines) + f"\n\n`{d['command']}`\n"
 
 

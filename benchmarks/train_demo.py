@@ -146,6 +146,7 @@ def report(args: argparse.Namespace, checkpoints: dict[str, Path]) -> dict[str, 
 
     trained = {parse_spec(s)[0] for s in args.train}
     rows = []
+    total = {label: ConfusionMOS() for label in checkpoints}  # every sensor's points together
     for fire in args.report_sensors:
         confs = {label: ConfusionMOS() for label in checkpoints}
         per_seed: dict[str, dict[str, float]] = {label: {} for label in checkpoints}
@@ -164,9 +165,12 @@ def report(args: argparse.Namespace, checkpoints: dict[str, Path]) -> dict[str, 
             d = conf.as_dict()
             row[label] = {k: d[k] for k in ("iou_moving", "precision", "recall", "gt_moving")}
             row[label]["iou_moving_per_seed"] = per_seed[label]
+            total[label].merge(conf)
         rows.append(row)
         print(json.dumps(row), flush=True)
-    return {"frames": args.report_frames, "seeds": args.report_seeds, "rows": rows}
+    pooled = {label: {k: c.as_dict()[k] for k in ("iou_moving", "precision", "recall", "gt_moving")}
+              for label, c in total.items()}  # fmt: skip
+    return {"frames": args.report_frames, "seeds": args.report_seeds, "rows": rows, "pooled": pooled}
 
 
 def markdown(rep: dict[str, Any], labels: list[str]) -> str:
@@ -178,6 +182,10 @@ def markdown(rep: dict[str, Any], labels: list[str]) -> str:
         name = r["sensor"] + ("" if r["in_training"] else " (sensor held out)")
         cells = [" / ".join(f"{100 * r[lb][k]:.1f}" for k in ("iou_moving", "precision", "recall")) for lb in labels]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    if "pooled" in rep:
+        cells = [" / ".join(f"{100 * rep['pooled'][lb][k]:.1f}" for k in ("iou_moving", "precision", "recall"))
+                 for lb in labels]  # fmt: skip
+        lines.append("| all sensors, pooled | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

@@ -68,7 +68,7 @@ def train(
         typer.Option(
             "--variant",
             help="Network variant: a paper row or lmnet (`sgmos-tools variants` lists them; default sgmos), or "
-            "MOS inputs joined by '+' (r0, residual, sresidual, f0, fk, fk-raw, f0-f1).",
+            "MOS inputs joined by '+' (r0, residual, sresidual, free, f0, fk, fk-raw, f0-f1).",
         ),
     ] = None,
     scans: Annotated[

@@ -20,8 +20,8 @@ def variants(
 
     Parameters are those of the whole network with every module trainable, as the paper's tables count them;
     "MOS params" is what `train --stage mos` trains; --json adds each variant's description. Free compositions:
-    `--variant r0+residual+f0+fk` (inputs r0, residual, sresidual, f0, fk, fk-raw, f0-f1) with --scans, --residuals,
-    --semantic-net, --mos-net.
+    `--variant r0+residual+f0+fk` (inputs r0, residual, sresidual, free, f0, fk, fk-raw, f0-f1) with --scans,
+    --residuals, --semantic-net, --mos-net.
     """
     from sgmos_tools.models.sgmos import variant_summary
     from sgmos_tools.models.variants import VARIANTS

@@ -14,6 +14,7 @@ from sgmos_tools.cli.main import app
 from sgmos_tools.errors import ConfigError
 from sgmos_tools.models.asa import asa
 from sgmos_tools.models.checkpoint import checkpoint_dict, load_checkpoint, save_checkpoint
+from sgmos_tools.models.free_space import free_space_images
 from sgmos_tools.models.rangenet import RangeNet
 from sgmos_tools.models.residual import residual_images
 from sgmos_tools.models.salsanext import SalsaNext, count_trainable
@@ -122,6 +123,18 @@ def test_signed_residual_input_is_the_signed_images() -> None:
     signed = residual_images(r, T, 2, TINY, signed=True)
     torch.testing.assert_close(got, torch.cat([model.normalise(r[:, 0]), signed], dim=1))
     assert (signed < 0).any() and not torch.equal(signed, residual_images(r, T, 2, TINY))
+
+
+def test_free_space_input_is_the_free_space_images() -> None:
+    model = SGMOS(TINY, variant=get_variant("r0+free+f0", residuals=2), width=4).eval()
+    assert model.variant.mos_channels() == 5 + 2 + 20
+    r, T = _inputs(model.n_scans)
+    with torch.no_grad():
+        got = model.mos_input(r, T)
+        f0 = model.semantic(model.normalise(r[:, 0]))
+    free = free_space_images(r, T, 2, TINY)
+    torch.testing.assert_close(got, torch.cat([model.normalise(r[:, 0]), free, f0], dim=1))
+    assert (free > 0).any() and (free < 0).any()
 
 
 class FarIsCar(torch.nn.Module):

@@ -17,6 +17,7 @@ from ..errors import ConfigError
 from ..labels import NUM_SEMANTIC
 from ..sensors.model import Sensor
 from .asa import asa
+from .free_space import free_space_images
 from .rangenet import RangeNet
 from .residual import residual_images
 from .salsanext import PUBLISHED_WIDTH, SalsaNext
@@ -184,6 +185,8 @@ class SGMOS(nn.Module):
                 parts.append(self._residuals(ranges, rel_poses, residuals))
             elif name == "sresidual":  # computed here always: the stores cache the unsigned ones only
                 parts.append(residual_images(ranges, rel_poses, v.residuals, self.sensor, signed=True))
+            elif name == "free":
+                parts.append(free_space_images(ranges, rel_poses, v.residuals, self.sensor))
             else:
                 assert feats is not None
                 if name == "f0":

@@ -8,6 +8,9 @@ MOS inputs (in the order given; channels with 20 semantic classes):
   residual  LMNet residual images |r0 - r_k->0| / r0 for k = 1..residuals (1 each)
   sresidual signed residual images (r_k->0 - r0) / r0 clipped to [-1, 1], k = 1..residuals (1 each): positive where
             the current point lies in space scan k saw through, which motion makes and a parked car cannot
+  free      free-space images, k = 1..residuals (1 each): each current point moved into scan k's frame and looked up
+            in scan k's image, (r_k - |x_k|) / |x_k| clipped to [-1, 1]; the geometric method's free-space test
+            along scan k's own rays, so a surface scan k could not see reads as hidden, not moved
   f0        semantic features of the current scan (20)
   fk        F_k->0: features of each previous scan moved by ASA, k = 1..scans-1 (20 each)
   fk-raw    F_k without ASA (concatenated as they are), k = 1..scans-1 (20 each)
@@ -22,7 +25,8 @@ from typing import Any
 
 from ..errors import ConfigError
 
-INPUTS = ("r0", "residual", "sresidual", "f0", "fk", "fk-raw", "f0-f1")
+INPUTS = ("r0", "residual", "sresidual", "free", "f0", "fk", "fk-raw", "f0-f1")
+RESIDUAL_INPUTS = frozenset({"residual", "sresidual", "free"})  # those that take --residuals N images
 FEATURE_INPUTS = frozenset({"f0", "fk", "fk-raw", "f0-f1"})
 ARCHS = ("salsanext", "rangenet")
 
@@ -60,8 +64,8 @@ class Variant:
             raise ConfigError(f"--scans must be 1..16, got {self.scans}")
         if {"fk", "fk-raw", "f0-f1"} & set(self.inputs) and self.scans < 2:
             raise ConfigError("previous-scan features (fk, fk-raw, f0-f1) need --scans 2 or more")
-        if bool({"residual", "sresidual"} & set(self.inputs)) != (self.residuals > 0):
-            raise ConfigError("the residual inputs (residual, sresidual) and --residuals N (N >= 1) go together")
+        if bool(RESIDUAL_INPUTS & set(self.inputs)) != (self.residuals > 0):
+            raise ConfigError("the residual inputs (residual, sresidual, free) and --residuals N (N >= 1) go together")
         if self.residuals > 15:
             raise ConfigError(f"--residuals must be 1..15, got {self.residuals}")
         return self
@@ -86,7 +90,7 @@ class Variant:
 
     def mos_channels(self, n_semantic: int = 20) -> int:
         """Input channels of the MOS module (0 without one)."""
-        per = {"r0": 5, "residual": self.residuals, "sresidual": self.residuals, "f0": n_semantic, "f0-f1": n_semantic}
+        per = {"r0": 5, "f0": n_semantic, "f0-f1": n_semantic} | dict.fromkeys(RESIDUAL_INPUTS, self.residuals)
         prev = n_semantic * (self.scans - 1)
         return sum(per.get(i, prev) for i in self.inputs)
 
@@ -210,14 +214,14 @@ def get_variant(
     else:
         raise ConfigError(f"unknown variant {name!r}; `sgmos-tools variants` lists them (or give inputs like r0+f0+fk)")
     changes: dict[str, Any] = {}
-    if base.name == "custom" and {"residual", "sresidual"} & set(base.inputs) and residuals is None:
+    if base.name == "custom" and RESIDUAL_INPUTS & set(base.inputs) and residuals is None:
         changes["residuals"] = 1
     if scans is not None:
         changes["scans"] = scans
     if residuals is not None:
         changes["residuals"] = residuals
-        if residuals > 0 and not {"residual", "sresidual"} & set(base.inputs) and base.name == "custom":
-            raise ConfigError("--residuals needs a residual input (e.g. r0+residual or r0+sresidual)")
+        if residuals > 0 and not RESIDUAL_INPUTS & set(base.inputs) and base.name == "custom":
+            raise ConfigError("--residuals needs a residual input (e.g. r0+residual, r0+sresidual or r0+free)")
     if semantic is not None:
         changes["semantic"] = None if semantic == "none" else semantic
     if mos is not None:
