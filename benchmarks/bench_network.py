@@ -1,4 +1,5 @@
-"""ms per scan of each SG-MOS stage (semantic, ASA, MOS, kNN) and of an LMNet-style residual image, on real scans.
+"""ms per scan of each SG-MOS stage (semantic, ASA, MOS, kNN), of one free-space image (the ``free`` input) and of an
+LMNet-style residual image, on real scans.
 
 Uses frames 0 and 1 of the real KITTI scans in ../shared/data with their ground-truth relative pose, projected at
 64 x 512 and 64 x 2048 (the paper's size), the published width-32 SalsaNext modules (random weights: timing does
@@ -27,6 +28,7 @@ from sgmos_tools import get_sensor, project
 from sgmos_tools.geometry import relative_pose
 from sgmos_tools.io.kitti import calib_tr, camera_to_lidar, read_bin, read_calib, read_poses
 from sgmos_tools.models.asa import asa, asa_targets
+from sgmos_tools.models.free_space import free_space_images
 from sgmos_tools.models.knn import knn_vote
 from sgmos_tools.models.knn_compiled import knn_vote_compiled
 from sgmos_tools.models.sgmos import SGMOS
@@ -96,6 +98,7 @@ def bench_size(W: int, device: torch.device, warmup: int, repeats: int, width: i
             out["asa_torch_ms"] = timed(
                 lambda: asa(f1, xyz1, valid, T, sensor, compiled=False), device, warmup, repeats
             )
+        out["free_space_ms"] = timed(lambda: free_space_images(ranges, rel, 1, sensor), device, warmup, repeats)
         mos_in = model.mos_input(ranges, rel)
         out["mos_ms"] = timed(lambda: model.mos(mos_in), device, warmup, repeats)
         probs = model(ranges, rel)
@@ -141,8 +144,8 @@ def main() -> None:
         for r in rows:
             print(json.dumps(r))
         return
-    keys = ["semantic_ms", "asa_ms", "asa_torch_ms", "mos_ms", "knn_ms", "knn_compiled_ms", "network_total_ms",
-            "lmnet_residual_numpy_ms"]  # fmt: skip
+    keys = ["semantic_ms", "asa_ms", "asa_torch_ms", "free_space_ms", "mos_ms", "knn_ms", "knn_compiled_ms",
+            "network_total_ms", "lmnet_residual_numpy_ms"]  # fmt: skip
     keys = [k for k in keys if all(k in r for r in rows)]  # the torch / compiled pairs exist on the CPU only
     head = f"device {device}, {args.threads} threads, width {args.net_width}, {args.repeats} runs"
     print(head + " (ms: best wall / median wall / best process CPU)")

@@ -20,13 +20,14 @@ from sgmos_tools.training.simdata import simulated_store
 # docs/network.md. Both figures are deterministic on one machine; the tolerance allows for float rounding
 # between machines; a change of the simulator's towns, traffic or beam tables would move them more and must update
 # docs/network.md. (1) Seed 7 fired by the HDL-64E beam table, scans 0..7, as `simulate --sensor hdl64e-beams` and
-# `preprocess --sensor hdl64-512 --poses dataset --force` give them: moving IoU 20.9 % (the previous, grid-trained
-# checkpoint: 14.5 %). (2) Seed 21 grid-fired (hdl64-512, the old simulator mode), scans 0..11: 51.0 % (the
-# previous checkpoint, trained on that mode: 58.0 %).
-FIRED_SENSOR, FIRED_SEED, FIRED_FRAMES, FIRED_IOU = "hdl64e-beams", 7, 8, 0.209
+# `preprocess --sensor hdl64-512 --poses dataset --force` give them: moving IoU 86.9 % (the checkpoint before the
+# free-space input: 20.9 %). (2) Seed 21 grid-fired (hdl64-512, the old simulator mode), scans 0..11: 82.9 % (before:
+# 51.0 %).
+FIRED_SENSOR, FIRED_SEED, FIRED_FRAMES, FIRED_IOU = "hdl64e-beams", 7, 8, 0.869
 HELD_OUT_SEED, FRAMES = 21, 12
-STATED_IOU = 0.510
+STATED_IOU = 0.829
 HELD_OUT_SENSOR = "vlp16-beams"
+SELF_PAIRED_SHARE = 0.1  # measured 0.030 (2,643 of 87,746 calls); the previous checkpoint 1.08 (64,816 of 60,109)
 
 
 def test_demo_checkpoint_is_small_and_describes_itself() -> None:
@@ -70,9 +71,9 @@ def test_segment_then_evaluate_on_a_held_out_sequence(tmp_path: Path) -> None:
 
 def test_static_world_figure_of_the_demo_checkpoint(tmp_path: Path) -> None:
     # issue 24's static-world check, as docs/network.md reports it: seed 21 with every actor frozen (nothing moves),
-    # grid-fired hdl64-512, scans 0..7. Measured for the shipped checkpoint: 6.17 % of the 253,507 points and
-    # 22.8 % of the 55,251 parked-car points called moving (the issue's targets, 0.5 % and 5 %, are not met yet);
-    # a checkpoint that sees motion rather than class must move these figures down, and docs/network.md with them.
+    # grid-fired hdl64-512, scans 0..7. Measured for the shipped checkpoint: 0.377 % of the 253,507 points and
+    # 1.20 % of the 55,251 parked-car points called moving (the issue's targets: 0.5 % and 5 %); the checkpoint
+    # before the free-space input called 6.17 % and 22.8 %.
     from sgmos_tools.evaluation.by_class import ClassCounts
     from sgmos_tools.store.predictions import read_prediction
 
@@ -83,5 +84,43 @@ def test_static_world_figure_of_the_demo_checkpoint(tmp_path: Path) -> None:
         counts.add(read_prediction(tmp_path / "pred", store.names[i], expected=store.num_points(i)), store.labels(i))
     d = counts.as_dict()
     assert d["static_points"] == pytest.approx(253_507, rel=0.01)
-    assert d["share"] == pytest.approx(0.0617, abs=0.005)
-    assert d["parked_car_share"] == pytest.approx(0.228, abs=0.02)
+    assert d["share"] == pytest.approx(0.00377, abs=0.0005)
+    assert d["parked_car_share"] == pytest.approx(0.0120, abs=0.003)
+
+
+def test_demo_compares_the_scans_rather_than_labelling_by_class(tmp_path: Path) -> None:
+    # issue 24: pair every scan with itself (identity motion, so the inputs hold no motion at all) and the demo's
+    # moving calls must mostly vanish; a network that labels by class keeps them (the checkpoint before the
+    # free-space input kept 108 % of them here). Held-out seed 7, HDL-64E table, scans 1..7.
+    import contextlib
+    from unittest import mock
+
+    import numpy as np
+    import torch
+
+    from sgmos_tools.labels import MOS_MOVING, to_mos
+    from sgmos_tools.training import inference
+
+    write_sequence(tmp_path / "sim", frames=FIRED_FRAMES, sensor=FIRED_SENSOR, seed=FIRED_SEED, sweep_motion=False)
+    (res,) = preprocess_input(tmp_path / "sim" / "sequences" / "00", tmp_path / "store", sensor="hdl64-512",
+                              poses="dataset", workers=1, force=True)  # fmt: skip
+    store, scans = res.store, list(range(1, FIRED_FRAMES))
+    model, _ = load_checkpoint(demo_checkpoint())
+
+    def moving(self_paired: bool) -> np.ndarray:
+        with contextlib.ExitStack() as stack:
+            if self_paired:  # the window code and the feature cache both see the pairing
+                for target in (
+                    "sgmos_tools.store.windows.previous_index",
+                    "sgmos_tools.training.inference.previous_index",
+                ):
+                    stack.enter_context(mock.patch(target, lambda t, k, length=None: t))
+            preds = inference.predict_store(model, store, scans, device=torch.device("cpu"))
+            return np.concatenate([p.mos == MOS_MOVING for p in preds])
+
+    usual, alone = moving(False), moving(True)
+    gt = np.concatenate([to_mos(store.labels(i)) == MOS_MOVING for i in scans])
+    tp, tp_alone = np.count_nonzero(usual & gt), np.count_nonzero(alone & gt)
+    assert usual.sum() > 0 and tp > 0.5 * usual.sum()
+    assert alone.sum() < SELF_PAIRED_SHARE * usual.sum()
+    assert tp_alone < SELF_PAIRED_SHARE * tp
