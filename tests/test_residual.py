@@ -6,12 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from network_fixtures import one_torch_thread  # noqa: F401 (autouse)
+from network_fixtures import kitti_scan_pair, one_torch_thread  # noqa: F401 (autouse)
 from projection_reference import reference_project
 
 from sgmos_tools import get_sensor, project
-from sgmos_tools.geometry import relative_pose
-from sgmos_tools.io.kitti import calib_tr, camera_to_lidar, read_bin, read_calib, read_poses
 from sgmos_tools.models.residual import residual_images
 from sgmos_tools.projection.residual import residual_stack
 
@@ -39,12 +37,7 @@ def reference_residual(cur: np.ndarray, prev_points: np.ndarray, T: np.ndarray, 
 
 @pytest.fixture(scope="module")
 def kitti_scans(kitti_seq):
-    tr = calib_tr(read_calib(kitti_seq / "calib.txt"))
-    poses = camera_to_lidar(read_poses(kitti_seq / "poses.txt"), tr)
-    points = [read_bin(kitti_seq / "velodyne" / f"{i:06d}.bin") for i in (5, 4, 2)]  # current, 1st and 3rd before
-    ranges = np.stack([project(p, SENSOR).image for p in points])
-    rel = np.stack([relative_pose(poses[5], poses[i]) for i in (4, 2)])
-    return points, ranges, rel
+    return kitti_scan_pair(kitti_seq, SENSOR)
 
 
 def test_numba_and_torch_residuals_agree_on_real_scans(kitti_scans) -> None:
