@@ -5,7 +5,8 @@ stores in the same run: the share of points called moving where nothing moves.
    every actor frozen (``simulate --actors frozen``: the cars, cyclists and pedestrians of the scripted traffic
    parked or standing), preprocessed into the checkpoint's image with exact poses; every point called moving is
    wrong, and the parked-car share says whether a method calls cars moving for being cars;
-2. real: the six KITTI 00 scans of ../shared/data with KITTI's poses; frame 0's labelled static points called
+2. real: the six KITTI 00 scans of ../shared/data with KITTI's poses and with KISS-ICP's (``preprocess --poses
+   kiss-icp``, what `run` computes for a log without poses); frame 0's labelled static points called
    moving, by class, and the moving points found (88, a motorcyclist), at the checkpoint's resolution (the
    geometric method and DUFOMap at hdl64, 64 x 2048).
 
@@ -66,8 +67,11 @@ def count(store: Any, pred: Path, scans: list[int] | None = None) -> Any:
     return c
 
 
-def kitti_row(method: str, sensor: str, data: Path, work: Path, dufomap_dp: int) -> dict[str, Any] | None:
-    """Frame 0 of the real KITTI scans: static points called moving (by class) and movers found."""
+def kitti_row(
+    method: str, sensor: str, data: Path, work: Path, dufomap_dp: int, poses: str = "dataset"
+) -> dict[str, Any] | None:
+    """Frame 0 of the real KITTI scans with ``poses`` (dataset: KITTI's; kiss-icp): static points called moving (by
+    class) and movers found."""
     import numpy as np
 
     from sgmos_tools.evaluation.by_class import ClassCounts
@@ -79,13 +83,13 @@ def kitti_row(method: str, sensor: str, data: Path, work: Path, dufomap_dp: int)
     seq = data / "semantickitti-00-real" / "sequences" / "00"
     if not seq.is_dir():
         return None
-    out = work / f"kitti-{sensor}"
+    out = work / (f"kitti-{sensor}" if poses == "dataset" else f"kitti-{sensor}-{poses}")
     if not (out / "manifest.json").is_file():
-        preprocess_input(seq, out, sensor=sensor, poses="dataset", force=True)
+        preprocess_input(seq, out, sensor=sensor, poses=poses, force=True)
     from sgmos_tools.store import open_store
 
     store = open_store(out)
-    pred = work / f"pred-kitti-{Path(method).stem}-{sensor}"
+    pred = work / f"pred-kitti-{Path(method).stem}-{sensor}-{poses}"
     label_store(store, pred, method, dufomap_dp)
     raw = read_label(seq / "labels" / "000000.label")  # only frame 0 is labelled, so the store holds no labels
     predicted = read_prediction(pred, store.names[0], expected=raw.size)
@@ -96,7 +100,8 @@ def kitti_row(method: str, sensor: str, data: Path, work: Path, dufomap_dp: int)
     d = c.as_dict()
     d["movers_found"] = int(np.count_nonzero(called & (gt == MOS_MOVING)))
     d["movers"] = int(np.count_nonzero(gt == MOS_MOVING))
-    return {"data": "real KITTI 00 frame 0 (6 scans, KITTI's poses)", "sensor": sensor, **d}
+    which = "KITTI's poses" if poses == "dataset" else "KISS-ICP's poses"
+    return {"data": f"real KITTI 00 frame 0 (6 scans, {which})", "sensor": sensor, **d}
 
 
 def main() -> None:
@@ -152,10 +157,12 @@ def main() -> None:
             print(json.dumps({k: v for k, v in row.items() if k != "classes"}), flush=True)
         rows.append({"method": name, "data": "simulated, nothing moving: pooled", "sensor": a.sensor,
                      **pooled.as_dict()})  # fmt: skip
-        kitti = kitti_row(method, "hdl64" if method in MODEL_FREE else a.sensor, a.data, work, a.dufomap_dp)
-        if kitti is not None:
-            rows.append({"method": name, **kitti})
-            print(json.dumps({k: v for k, v in rows[-1].items() if k != "classes"}), flush=True)
+        for poses in ("dataset", "kiss-icp"):
+            sensor = "hdl64" if method in MODEL_FREE else a.sensor
+            kitti = kitti_row(method, sensor, a.data, work, a.dufomap_dp, poses)
+            if kitti is not None:
+                rows.append({"method": name, **kitti})
+                print(json.dumps({k: v for k, v in rows[-1].items() if k != "classes"}), flush=True)
     doc = {
         "command": "python benchmarks/static_world.py " + " ".join(sys.argv[1:]),
         "seeds": a.seeds,

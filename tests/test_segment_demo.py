@@ -124,3 +124,24 @@ def test_demo_compares_the_scans_rather_than_labelling_by_class(tmp_path: Path) 
     assert usual.sum() > 0 and tp > 0.5 * usual.sum()
     assert alone.sum() < SELF_PAIRED_SHARE * usual.sum()
     assert tp_alone < SELF_PAIRED_SHARE * tp
+
+
+def test_demo_on_real_kitti_frame_0_with_kiss_icp_poses(kitti_seq: Path, tmp_path: Path) -> None:
+    # issue 24's real-data figure, as benchmarks/static_world.py reports it: the six real KITTI 00 scans preprocessed
+    # into the demo's image with KISS-ICP poses; frame 0 (its next scans as adjacent ones) has a labelled
+    # motorcyclist of 88 points. Measured: all 88 found, 86 labelled static points called moving (with KITTI's own
+    # poses 4,830, which the issue's 1,000 does not allow; the checkpoint before: 29,175 and 81 found).
+    import numpy as np
+
+    from sgmos_tools.io.kitti import read_label
+    from sgmos_tools.labels import MOS_MOVING, to_mos
+    from sgmos_tools.store.predictions import read_prediction
+
+    (res,) = preprocess_input(kitti_seq, tmp_path / "store", sensor="hdl64-512", poses="kiss-icp", force=True)
+    segment_store(res.store, tmp_path / "pred", model_path="demo", device="cpu", batch=2)
+    raw = read_label(kitti_seq / "labels" / "000000.label")
+    called = to_mos(read_prediction(tmp_path / "pred", res.store.names[0], expected=raw.size)) == MOS_MOVING
+    gt = to_mos(raw)
+    assert np.count_nonzero(gt == MOS_MOVING) == 88
+    assert np.count_nonzero(called & (gt == MOS_MOVING)) >= 86
+    assert 40 <= np.count_nonzero(called & (gt != MOS_MOVING) & ((raw & 0xFFFF) > 0)) <= 150
