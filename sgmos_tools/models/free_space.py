@@ -1,24 +1,16 @@
 """Free-space images in torch (training time, after augmentation; any device): projection/free_space.py's
-definition, batched. Each current point moved into scan k's frame and projected there; (r_k - |x_k|) / |x_k|
-clipped to [-1, 1], positive where scan k saw through the point, 0 where either pixel is empty.
+definition, batched, through its one transform into scan k's frame. Each current point moved into scan k's frame
+and projected there; (r_k - |x_k|) / |x_k| clipped to [-1, 1], positive where scan k saw through the point, 0 where
+either pixel is empty.
 """
 
 from __future__ import annotations
 
 import torch
 
+from ..projection.free_space import into_frame_k
 from ..projection.modes import pixel_function
 from ..sensors.model import Sensor
-
-
-def rigid_inverse(T: torch.Tensor) -> torch.Tensor:
-    """(B, 4, 4) inverses of rigid transforms, R^T and -R^T t written elementwise (no device-specific GEMM)."""
-    T = T.to(torch.float64)
-    out = torch.eye(4, dtype=torch.float64, device=T.device).repeat(T.shape[0], 1, 1)
-    out[:, :3, :3] = T[:, :3, :3].transpose(1, 2)
-    for i in range(3):
-        out[:, i, 3] = -(T[:, 0, i] * T[:, 0, 3] + T[:, 1, i] * T[:, 1, 3] + T[:, 2, i] * T[:, 2, 3])
-    return out
 
 
 def free_space_images(ranges: torch.Tensor, rel_poses: torch.Tensor, n: int, sensor: Sensor) -> torch.Tensor:
@@ -31,9 +23,8 @@ def free_space_images(ranges: torch.Tensor, rel_poses: torch.Tensor, n: int, sen
     pixel = pixel_function(sensor, "torch")
     out = []
     for k in range(1, n + 1):
-        Ti = rigid_inverse(rel_poses[:, k - 1])
-        x, y, z = (Ti[:, i, 0, None] * p[:, 0] + Ti[:, i, 1, None] * p[:, 1] + Ti[:, i, 2, None] * p[:, 2]
-                   + Ti[:, i, 3, None] for i in range(3))  # fmt: skip
+        T = rel_poses[:, k - 1].to(torch.float64)[:, None]  # (B, 1, 4, 4): each entry broadcasts over the pixels
+        x, y, z = into_frame_k(T, p[:, 0], p[:, 1], p[:, 2])
         r, row, col, ok = pixel(x, y, z)
         ok = ok & valid
         flat = (row.long().clamp(0, H - 1) * W + col.long().clamp(0, W - 1)).where(ok, torch.zeros_like(row.long()))

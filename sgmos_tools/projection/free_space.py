@@ -13,21 +13,24 @@ agree.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from ..sensors.model import Sensor
 from .modes import pixel_function
 
 
-def rigid_inverse(T: np.ndarray) -> np.ndarray:
-    """(4, 4) inverse of a rigid transform, R^T and -R^T t written elementwise (as the torch version does)."""
-    T = np.asarray(T, dtype=np.float64)
-    out = np.eye(4)
+def into_frame_k(T: Any, x: Any, y: Any, z: Any) -> tuple[Any, Any, Any]:
+    """Points (x, y, z) of the current frame moved into scan k's by the inverse of T = T_k^0 (..., 4, 4), entry by
+    entry: x_k = R^T (x - t), written as R^T x - R^T t and summed left to right. One formula for numpy arrays and
+    torch tensors, so both backends round alike (``geometry.invert`` takes R^T t by a matrix product, which rounds
+    differently in the last bit)."""
+    out = []
     for i in range(3):
-        for j in range(3):
-            out[i, j] = T[j, i]
-        out[i, 3] = -(T[0, i] * T[0, 3] + T[1, i] * T[1, 3] + T[2, i] * T[2, 3])
-    return out
+        t = -(T[..., 0, i] * T[..., 0, 3] + T[..., 1, i] * T[..., 1, 3] + T[..., 2, i] * T[..., 2, 3])
+        out.append(T[..., 0, i] * x + T[..., 1, i] * y + T[..., 2, i] * z + t)
+    return out[0], out[1], out[2]
 
 
 def free_space_image(
@@ -35,10 +38,9 @@ def free_space_image(
 ) -> np.ndarray:
     """(H, W) float32 free-space image of ``current`` (5, H, W) against ``previous`` (5, H, W), T = T_k^0."""
     H, W = current.shape[1:]
-    Ti = rigid_inverse(T_prev_to_cur)
     valid = current[0] > 0
     p = current[1:4].astype(np.float32).astype(np.float64)
-    x, y, z = (Ti[i, 0] * p[0] + Ti[i, 1] * p[1] + Ti[i, 2] * p[2] + Ti[i, 3] for i in range(3))
+    x, y, z = into_frame_k(np.asarray(T_prev_to_cur, dtype=np.float64), p[0], p[1], p[2])
     r, row, col, ok = pixel_function(sensor, "numpy")(x, y, z)
     ok = ok & valid
     rk = np.zeros((H, W), dtype=np.float64)
