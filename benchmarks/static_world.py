@@ -157,8 +157,8 @@ def main() -> None:
             print(json.dumps({k: v for k, v in row.items() if k != "classes"}), flush=True)
         rows.append({"method": name, "data": "simulated, nothing moving: pooled", "sensor": a.sensor,
                      **pooled.as_dict()})  # fmt: skip
+        sensor = "hdl64" if method in MODEL_FREE else a.sensor
         for poses in ("dataset", "kiss-icp"):
-            sensor = "hdl64" if method in MODEL_FREE else a.sensor
             kitti = kitti_row(method, sensor, a.data, work, a.dufomap_dp, poses)
             if kitti is not None:
                 rows.append({"method": name, **kitti})

@@ -5,6 +5,7 @@ table as a user would simulate and preprocess them, and on the old grid-fired sc
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import pytest
 from training_fixtures import torch_one_thread  # noqa: F401 (autouse fixture)
@@ -45,19 +46,26 @@ def test_demo_checkpoint_is_small_and_describes_itself() -> None:
     assert HELD_OUT_SENSOR not in sim["fired"]
 
 
-def test_segment_then_evaluate_table_fired_scans_of_a_held_out_seed(tmp_path: Path) -> None:
-    write_sequence(tmp_path / "sim", frames=FIRED_FRAMES, sensor=FIRED_SENSOR, seed=FIRED_SEED, sweep_motion=False)
+@pytest.fixture(scope="module")
+def fired_store(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    """Held-out seed 7 fired by the HDL-64E table and preprocessed into the demo's image, as a user would."""
+    root = tmp_path_factory.mktemp("fired")
+    write_sequence(root / "sim", frames=FIRED_FRAMES, sensor=FIRED_SENSOR, seed=FIRED_SEED, sweep_motion=False)
     (res,) = preprocess_input(
-        tmp_path / "sim" / "sequences" / "00",
-        tmp_path / "store",
+        root / "sim" / "sequences" / "00",
+        root / "store",
         sensor="hdl64-512",
         poses="dataset",
         workers=1,
         force=True,  # the declared 64 x 2080 table image is not the checkpoint's: forced, as a user must
     )
-    r = segment_store(res.store, tmp_path / "pred", model_path="demo", device="cpu", batch=4)
+    return res.store
+
+
+def test_segment_then_evaluate_table_fired_scans_of_a_held_out_seed(fired_store: Any, tmp_path: Path) -> None:
+    r = segment_store(fired_store, tmp_path / "pred", model_path="demo", device="cpu", batch=4)
     assert r.scans == FIRED_FRAMES
-    ev = evaluate_predictions(tmp_path / "pred", res.store.root).overall
+    ev = evaluate_predictions(tmp_path / "pred", fired_store.root).overall
     assert ev.iou_moving == pytest.approx(FIRED_IOU, abs=0.015)
 
 
@@ -88,7 +96,7 @@ def test_static_world_figure_of_the_demo_checkpoint(tmp_path: Path) -> None:
     assert d["parked_car_share"] == pytest.approx(0.0120, abs=0.003)
 
 
-def test_demo_compares_the_scans_rather_than_labelling_by_class(tmp_path: Path) -> None:
+def test_demo_compares_the_scans_rather_than_labelling_by_class(fired_store: Any) -> None:
     # issue 24: pair every scan with itself (identity motion, so the inputs hold no motion at all) and the demo's
     # moving calls must mostly vanish; a network that labels by class keeps them (the checkpoint before the
     # free-space input kept 108 % of them here). Held-out seed 7, HDL-64E table, scans 1..7.
@@ -101,10 +109,7 @@ def test_demo_compares_the_scans_rather_than_labelling_by_class(tmp_path: Path) 
     from sgmos_tools.labels import MOS_MOVING, to_mos
     from sgmos_tools.training import inference
 
-    write_sequence(tmp_path / "sim", frames=FIRED_FRAMES, sensor=FIRED_SENSOR, seed=FIRED_SEED, sweep_motion=False)
-    (res,) = preprocess_input(tmp_path / "sim" / "sequences" / "00", tmp_path / "store", sensor="hdl64-512",
-                              poses="dataset", workers=1, force=True)  # fmt: skip
-    store, scans = res.store, list(range(1, FIRED_FRAMES))
+    store, scans = fired_store, list(range(1, FIRED_FRAMES))
     model, _ = load_checkpoint(demo_checkpoint())
 
     def moving(self_paired: bool) -> np.ndarray:
