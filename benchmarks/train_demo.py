@@ -41,27 +41,36 @@ REPORT_SENSORS = ["hdl64e-beams", "vlp32c-beams", "os1-128-beams", "pandar40p-be
 SIM_MOVING = (252, 253, 254)  # the moving twins the simulator writes (car, bicyclist, person)
 
 
-def parse_spec(spec: str) -> tuple[str, int, str]:
-    """``SENSOR:SEED[:ACTORS]`` -> (sensor, seed, actors), actors 'scripted' (default), 'frozen' or 'mixed'."""
+def parse_spec(spec: str) -> tuple[str, int, str, bool]:
+    """``SENSOR:SEED[:ACTORS][:noisy]`` -> (sensor, seed, actors, noisy): actors 'scripted' (default), 'frozen' or
+    'mixed'; ``noisy`` records the poses with KITTI-sized GPS/INS error (`simulate --pose-noise`), so that the
+    scans are compared through poses as wrong as real ground truth while the labels stay exact."""
     from sgmos_tools.sim.motion_modes import ACTOR_MODES
 
     parts = spec.split(":")
+    noisy = len(parts) > 2 and parts[-1] == "noisy"
+    if noisy:
+        parts.pop()
     actors = parts.pop() if len(parts) == 3 else "scripted"
     if len(parts) != 2 or not parts[0] or not parts[1].isdigit() or actors not in ACTOR_MODES:
-        raise SystemExit(f"error: {spec!r}: expected SENSOR:SEED[:{'|'.join(ACTOR_MODES)}], e.g. hdl64e-beams:1")
-    return parts[0], int(parts[1]), actors
+        raise SystemExit(
+            f"error: {spec!r}: expected SENSOR:SEED[:{'|'.join(ACTOR_MODES)}][:noisy], e.g. hdl64e-beams:1:mixed"
+        )
+    return parts[0], int(parts[1]), actors, noisy
 
 
-def fired_store(work: Path, fire: str, seed: int, frames: int, sensor: str, actors: str = "scripted") -> Any:
+def fired_store(
+    work: Path, fire: str, seed: int, frames: int, sensor: str, actors: str = "scripted", noisy: bool = False
+) -> Any:
     """Fire ``fire`` through the town of ``seed`` (``frames`` scans, ``actors`` moving as scripted, frozen or
-    mixed) and preprocess it into ``sensor``'s image with the exact poses; a complete store from an earlier run is
-    reused."""
+    mixed) and preprocess it into ``sensor``'s image with the dataset's poses (exact, or with GPS/INS-like error
+    seeded by ``seed`` when ``noisy``); a complete store from an earlier run is reused."""
     from sgmos_tools.errors import StoreError
     from sgmos_tools.pipelines.preprocess import preprocess_input
     from sgmos_tools.sim.writer import write_sequence
     from sgmos_tools.store import open_store
 
-    tag = "" if actors == "scripted" else f"-{actors}"
+    tag = ("" if actors == "scripted" else f"-{actors}") + ("-noisy" if noisy else "")
     out = work / f"store-{fire}-{seed}{tag}-{frames}-{sensor}"
     if (out / "manifest.json").is_file():
         try:
@@ -71,7 +80,8 @@ def fired_store(work: Path, fire: str, seed: int, frames: int, sensor: str, acto
         except StoreError:
             pass
     raw = work / f"sim-{fire}-{seed}{tag}-{frames}"
-    write_sequence(raw, frames=frames, sensor=fire, seed=seed, sweep_motion=False, fmt="kitti", actors=actors)
+    write_sequence(raw, frames=frames, sensor=fire, seed=seed, sweep_motion=False, fmt="kitti", actors=actors,
+                   pose_noise=seed if noisy else None)  # fmt: skip
     (res,) = preprocess_input(raw / "sequences" / "00", out, sensor=sensor, poses="dataset", workers=1, force=True)
     return res.store
 
@@ -97,9 +107,9 @@ def record_simulation(src: Path, dst: Path, args: argparse.Namespace) -> None:
     train = [parse_spec(s) for s in args.train]
     sim = {
         "sensor": args.sensor,
-        "fired": sorted({name for name, _, _ in train}),
+        "fired": sorted({name for name, _, _, _ in train}),
         "train": list(args.train),
-        "train_seeds": sorted({seed for _, seed, _ in train}),
+        "train_seeds": sorted({seed for _, seed, _, _ in train}),
         "frames": args.frames,
         "val": args.val,
         "val_seed": parse_spec(args.val)[1],
@@ -220,7 +230,7 @@ def main() -> None:
     args = ap.parse_args()
     train_specs = [parse_spec(s) for s in args.train]
     val_spec = parse_spec(args.val)
-    held = set(args.report_seeds) & ({s for _, s, _ in train_specs} | {val_spec[1]})
+    held = set(args.report_seeds) & ({s for _, s, _, _ in train_specs} | {val_spec[1]})
     if held:
         raise SystemExit(f"error: report seeds {sorted(held)} are also training or validation seeds")
 
@@ -235,9 +245,9 @@ def main() -> None:
     t0 = time.perf_counter()
     result: dict[str, Any] = {"checkpoint": str(args.out), "sensor": args.sensor, "threads": args.threads}
     if not args.report_only:
-        stores = [fired_store(work, n, s, args.frames, args.sensor, m) for n, s, m in train_specs]
+        stores = [fired_store(work, n, s, args.frames, args.sensor, m, z) for n, s, m, z in train_specs]
         train_stores = [st.root for st in stores]
-        val = fired_store(work, *val_spec[:2], args.val_frames, args.sensor, val_spec[2])
+        val = fired_store(work, *val_spec[:2], args.val_frames, args.sensor, *val_spec[2:])
         t_data = time.perf_counter() - t0
         result["training_motion"] = motion_share(stores)
         print(json.dumps({"training_motion": result["training_motion"]}), flush=True)

@@ -7,6 +7,7 @@ from pathlib import Path
 from ..errors import ConfigError
 from .files import load_sensor_file
 from .model import Sensor
+from .thinned import THIN_NAME, thinned_sensor
 
 PRESETS: dict[str, Sensor] = {
     s.name: s
@@ -66,19 +67,28 @@ def sensor_vendor(sensor: Sensor) -> str | None:
     if sensor.beams is None:
         return None
     base = sensor.name.split("~")[0].split("@")[0]
+    thin = THIN_NAME.match(base)
+    base = thin["base"] if thin else base
     if base in PRESET_VENDORS:
         return PRESET_VENDORS[base]
     return "ouster" if sensor.beams.staggered or sensor.beams.beam_origin_m > 0 else None
 
 
 def get_sensor(name_or_path: str | Path | Sensor) -> Sensor:
-    """A preset by name (hdl64, vlp16, ...), or a user sensor from a TOML, YAML or JSON file."""
+    """A preset by name (hdl64, vlp16, ...; ``NAME-thinK`` for a beam-table preset thinned to every K-th beam),
+    or a user sensor from a TOML, YAML or JSON file."""
     if isinstance(name_or_path, Sensor):
         return name_or_path
     key = str(name_or_path)
     if key in PRESETS:
         return PRESETS[key]
+    thin = THIN_NAME.match(key)
+    if thin and thin["base"] in PRESETS:  # os1-64-beams-thin4: a preset's table, every 4th beam
+        return thinned_sensor(PRESETS[thin["base"]], int(thin["step"]))
     path = Path(key)
     if path.suffix.lower() in {".toml", ".yaml", ".yml", ".json"}:
         return load_sensor_file(path)
-    raise ConfigError(f"unknown sensor {key!r}; presets: {', '.join(PRESETS)}, or a .toml/.yaml file")
+    raise ConfigError(
+        f"unknown sensor {key!r}; presets: {', '.join(PRESETS)} (a *-beams one thinned: NAME-thinK), "
+        "or a .toml/.yaml file"
+    )
