@@ -22,7 +22,7 @@ def thin_table(table: BeamTable, step: int) -> BeamTable:
     if len(rows) < 2:
         raise ConfigError(f"beam table thinning: every {step}th of {table.beams} beams leaves fewer than 2")
     pick = lambda vals: tuple(vals[r] for r in rows) if vals else ()  # noqa: E731
-    ring_to_row = ()
+    ring_to_row: tuple[int, ...] = ()
     if table.ring_to_row:
         new_row = {old: new for new, old in enumerate(rows)}
         kept_rings = [ring for ring, row in enumerate(table.ring_to_row) if row in new_row]  # in ring order
