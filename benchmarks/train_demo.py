@@ -183,22 +183,6 @@ def report(args: argparse.Namespace, checkpoints: dict[str, Path]) -> dict[str, 
     return {"frames": args.report_frames, "seeds": args.report_seeds, "rows": rows, "pooled": pooled}
 
 
-def markdown(rep: dict[str, Any], labels: list[str]) -> str:
-    """The report as a README table: one row per sensor, IoU / precision / recall per checkpoint."""
-    head = "| fired sensor (held-out seeds " + ", ".join(map(str, rep["seeds"])) + f", {rep['frames']} scans each) | "
-    head += " | ".join(f"{lb} IoU / P / R %" for lb in labels) + " |"
-    lines = [head, "|---|" + "---|" * len(labels)]
-    for r in rep["rows"]:
-        name = r["sensor"] + ("" if r["in_training"] else " (sensor held out)")
-        cells = [" / ".join(f"{100 * r[lb][k]:.1f}" for k in ("iou_moving", "precision", "recall")) for lb in labels]
-        lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    if "pooled" in rep:
-        cells = [" / ".join(f"{100 * rep['pooled'][lb][k]:.1f}" for k in ("iou_moving", "precision", "recall"))
-                 for lb in labels]  # fmt: skip
-        lines.append("| all sensors, pooled | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--work", type=Path, default=Path("out/demo"))
@@ -235,6 +219,7 @@ def main() -> None:
         raise SystemExit(f"error: report seeds {sorted(held)} are also training or validation seeds")
 
     import torch
+    from readme_tables import RENDERERS  # one renderer of the report, here and in the documentation
 
     from sgmos_tools.pipelines.progress import RichProgress
 
@@ -298,12 +283,13 @@ def main() -> None:
     result["seconds_report"] = round(time.perf_counter() - t3)
     result["seconds_total"] = round(time.perf_counter() - t0)
     (work / "result.json").write_text(json.dumps(result, indent=1) + "\n")
-    if args.json_out is not None:  # the held-out report alone, without local paths: the documentation's table
-        rep = {**result["report"], "checkpoints": {k: Path(v).name for k, v in checkpoints.items()}}
-        rep["command"] = "python benchmarks/train_demo.py " + " ".join(sys.argv[1:])
+    # the held-out report alone, without local paths: the documentation's table (readme_tables renders it)
+    rep = {**result["report"], "checkpoints": {k: Path(v).name for k, v in checkpoints.items()}}
+    rep["command"] = "python benchmarks/train_demo.py " + " ".join(sys.argv[1:])
+    if args.json_out is not None:
         args.json_out.parent.mkdir(parents=True, exist_ok=True)
         args.json_out.write_text(json.dumps(rep, indent=1) + "\n")
-    print(markdown(result["report"], list(checkpoints)))
+    print(RENDERERS["demo-report"](rep))
     print(json.dumps({k: v for k, v in result.items() if k not in {"mos", "report"}}, indent=1))
 
 

@@ -1,0 +1,39 @@
+"""benchmarks/setup_line.py measures the README's set-up line itself: it must find that line's commands, and swap
+in another checkpoint without touching the rest."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _script():
+    spec = importlib.util.spec_from_file_location("setup_line", ROOT / "benchmarks" / "setup_line.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_reads_the_readme_set_up_line_commands(tmp_path: Path) -> None:
+    mod = _script()
+    readme = tmp_path / "README.md"
+    readme.write_text(
+        "intro\n<!-- BEGIN setup -->\n```bash\napt-get install x && pip install . && sgmos-tools simulate out/sim "
+        "--frames 6 && sgmos-tools run out/sim/sim.mcap --out 'out/run' --model demo && sgmos-tools evaluate "
+        "out/run/store --gt out/run/store\npython -m pytest -q\n```\n<!-- END setup -->\n"
+    )
+    cmds = mod.readme_commands(readme)
+    assert [c[1] for c in cmds] == ["simulate", "run", "evaluate"]
+    assert cmds[1] == ["sgmos-tools", "run", "out/sim/sim.mcap", "--out", "out/run", "--model", "demo"]
+    swapped = mod.with_model(cmds[1], "/m/old.pt", "old")
+    assert swapped == ["sgmos-tools", "run", "out/sim/sim.mcap", "--out", "out/run-old", "--model", "/m/old.pt"]
+    assert mod.with_model(cmds[2], "/m/old.pt", "old")[2:] == ["out/run-old/store", "--gt", "out/run-old/store"]
+
+
+def test_the_repository_readme_line_runs_the_demo_and_evaluates() -> None:
+    cmds = _script().readme_commands()
+    run = next(c for c in cmds if c[1] == "run")
+    assert run[run.index("--model") + 1] == "demo"
+    assert cmds[-1][1] == "evaluate"
