@@ -3,17 +3,15 @@ in another checkpoint without touching the rest."""
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
+
+from bench_scripts import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location("setup_line", ROOT / "benchmarks" / "setup_line.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("setup_line")
 
 
 def test_reads_the_readme_set_up_line_commands(tmp_path: Path) -> None:
