@@ -190,7 +190,74 @@ def _demo_report(d: dict[str, Any]) -> str:
     return "\n".join(lines) + f"\n\n`{d['command']}`\n"
 
 
+def _network_glance(d: dict[str, Any]) -> str:
+    """The README's network rows, from three benchmarks' JSON (``d``: name -> JSON): the held-out report, the
+    static-world check and the set-up line, the shipped checkpoint (each JSON's first) beside the one it replaced."""
+    rep, sw, line = d["demo-report"], d["static-world"], d["setup-line"]
+    labels, sw_names, line_rows = list(rep["checkpoints"]), list(sw["checkpoints"]), line["rows"]
+    if not (len(labels) == len(sw_names) == len(line_rows) >= 1):
+        raise SystemExit("block table:network-glance: its three JSON files report different checkpoints")
+
+    def pct(c: dict[str, Any]) -> str:
+        return " / ".join(f"{100 * c[k]:.1f}" for k in ("iou_moving", "precision", "recall"))
+
+    def static(method: str) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
+        """(pooled simulated row, KITTI with KISS-ICP's poses, KITTI with KITTI's poses) of ``method``."""
+        rows = [r for r in sw["rows"] if r["method"] == method]
+        pooled = next(r for r in rows if "pooled" in r["data"])
+        kiss = next(r for r in rows if "KISS-ICP" in r["data"])
+        kitti = next(r for r in rows if "KITTI's poses" in r["data"])
+        return pooled, kiss, kitti
+
+    def sensors(lb: str) -> str:
+        return ", ".join(
+            f"{r['sensor'].removesuffix('-beams')}{'' if r['in_training'] else ' (held out)'} "
+            f"{100 * r[lb]['iou_moving']:.1f}"
+            for r in rep["rows"]
+        )
+
+    def world(m: str) -> str:
+        p = static(m)[0]
+        return f"{100 * p['share']:.2f} ({100 * p['parked_car_share']:.2f})"
+
+    def kitti(m: str) -> str:
+        _, k, t = static(m)
+        return f"{k['movers_found']} of {k['movers']}; {k['called_moving']:,} / {t['called_moving']:,}"
+
+    names = [f"{'shipped' if i == 0 else 'replaced'} (`{rep['checkpoints'][lb]}`)" for i, lb in enumerate(labels)]
+    pooled = " | ".join(pct(rep["pooled"][lb]) for lb in labels)
+    lines = [
+        "| demo SG-MOS checkpoint | " + " | ".join(names) + " |",
+        "|---|" + "---|" * len(labels),
+        f"| held-out towns (seeds {' + '.join(map(str, rep['seeds']))}), {len(rep['rows'])} beam tables pooled: "
+        f"moving IoU / precision / recall % | {pooled} |",
+        "| per sensor, moving IoU % | " + " | ".join(sensors(lb) for lb in labels) + " |",
+        "| the set-up line's log (`run --model`), IoU / P / R % | " + " | ".join(pct(r) for r in line_rows) + " |",
+        "| static world (nothing moves), pooled: points called moving % (of parked-car points %) | "
+        + " | ".join(world(m) for m in sw_names)
+        + " |",
+        "| real KITTI 00 frame 0: movers found; static points called moving with KISS-ICP's / KITTI's poses | "
+        + " | ".join(kitti(m) for m in sw_names)
+        + " |",
+    ]
+    peers = []
+    for m, name in (("geometric", "the geometric method"), ("dufomap", "DUFOMap")):
+        if any(r["method"] == m for r in sw["rows"]):
+            p, k, t = static(m)
+            peers.append(
+                f"{name} {100 * p['share']:.2f} % (parked cars {100 * p['parked_car_share']:.2f} %) and "
+                f"{k['called_moving']:,} / {t['called_moving']:,} ({k['movers_found']} / {t['movers_found']} of "
+                f"{k['movers']} movers found)"
+            )
+    foot = ("\n\nThe static world and KITTI, same stores, same run: " + "; ".join(peers) + ".") if peers else ""
+    return "\n".join(lines) + foot + f"\n\n`{rep['command']}`; `{sw['command']}`; `{line['command']}`\n"
+
+
+# a block drawn from several benchmarks' JSON: block name -> the JSON names its renderer reads (as a dict)
+SOURCES: dict[str, tuple[str, ...]] = {"network-glance": ("demo-report", "static-world", "setup-line")}
+
 RENDERERS: dict[str, Callable[[dict[str, Any]], str]] = {
+    "network-glance": _network_glance,
     "demo-report": _demo_report,
     "static-world": _static_world,
     "peers": _peers,
@@ -210,10 +277,13 @@ def render(text: str, results: Path = RESULTS) -> str:
         name = m["name"]
         if name not in RENDERERS:
             raise SystemExit(f"block table:{name}: no renderer in benchmarks/readme_tables.py")
-        path = results / f"{name}.json"
-        if not path.is_file():
-            raise SystemExit(f"block table:{name}: {path} not found; run its benchmark with --json-out")
-        body = RENDERERS[name](json.loads(path.read_text()))
+        loaded = {}
+        for src in SOURCES.get(name, (name,)):
+            path = results / f"{src}.json"
+            if not path.is_file():
+                raise SystemExit(f"block table:{name}: {path} not found; run its benchmark with --json-out")
+            loaded[src] = json.loads(path.read_text())
+        body = RENDERERS[name](loaded if name in SOURCES else loaded[name])
         return f"{m.group(1)}{body}{m.group(4)}"
 
     return BLOCK.sub(one, text)

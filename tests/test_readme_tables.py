@@ -3,22 +3,19 @@ page must match it (`--check` covers them all), and the script rewrites only wha
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from bench_scripts import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location("readme_tables", ROOT / "benchmarks" / "readme_tables.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("readme_tables")
 
 
 def test_readme_tables_match_the_benchmark_json() -> None:
@@ -30,6 +27,7 @@ def test_readme_tables_match_the_benchmark_json() -> None:
         "demo-report",
         "map-scores",
         "model-facts",
+        "network-glance",
         "peers",
         "peers-dilate",
         "peers-long",
@@ -127,3 +125,34 @@ def test_static_world_table_shows_each_row_from_its_counts(tmp_path: Path) -> No
         in out
     )
     assert "| real KITTI 00 frame 0, hdl64-512 | 30 of 2,000 | 1.50 | 25.00 | 80 of 88 |" in out
+
+
+def test_network_glance_reads_three_benchmarks_and_pairs_their_checkpoints(tmp_path: Path) -> None:
+    mod = _script()
+    c = {"iou_moving": 0.5, "precision": 0.8, "recall": 0.6}
+    rep = {"checkpoints": {"new": "a.pt", "compare-0": "b.pt"}, "seeds": [7, 21], "command": "r",
+           "rows": [{"sensor": "vlp16-beams", "in_training": False, "new": {**c, "iou_moving": 0.25}, "compare-0": c}],
+           "pooled": {"new": c, "compare-0": {**c, "iou_moving": 0.125}}}  # fmt: skip
+
+    def rows(method: str, share: float, kiss: int, kitti: int) -> list[dict]:
+        base = {"method": method, "share": share, "parked_car_share": 2 * share, "movers": 88, "movers_found": 80}
+        return [{**base, "data": "simulated, nothing moving: pooled"},
+                {**base, "data": "real KITTI 00 frame 0 (6 scans, KISS-ICP's poses)", "called_moving": kiss},
+                {**base, "data": "real KITTI 00 frame 0 (6 scans, KITTI's poses)", "called_moving": kitti}]  # fmt: skip
+
+    every = rows("demo", 0.001, 86, 1234) + rows("previous", 0.05, 900, 29175) + rows("dufomap", 0.0001, 3, 4)
+    sw = {"checkpoints": {"demo": "a.pt", "previous": "b.pt"}, "command": "s", "rows": every}
+    line = {"rows": [{"checkpoint": "demo", **c}, {"checkpoint": "previous", **c, "recall": 0.9}], "command": "l"}
+    for name, d in (("demo-report", rep), ("static-world", sw), ("setup-line", line)):
+        (tmp_path / f"{name}.json").write_text(json.dumps(d))
+    out = mod.render("<!-- BEGIN table:network-glance -->\n<!-- END table:network-glance -->\n", tmp_path)
+    assert "| demo SG-MOS checkpoint | shipped (`a.pt`) | replaced (`b.pt`) |" in out
+    assert "beam tables pooled: moving IoU / precision / recall % | 50.0 / 80.0 / 60.0 | 12.5 / 80.0 / 60.0 |" in out
+    assert "| per sensor, moving IoU % | vlp16 (held out) 25.0 | vlp16 (held out) 50.0 |" in out
+    assert "IoU / P / R % | 50.0 / 80.0 / 60.0 | 50.0 / 80.0 / 90.0 |" in out
+    assert "parked-car points %) | 0.10 (0.20) | 5.00 (10.00) |" in out
+    assert "KITTI's poses | 80 of 88; 86 / 1,234 | 80 of 88; 900 / 29,175 |" in out
+    assert "DUFOMap 0.01 % (parked cars 0.02 %) and 3 / 4 (80 / 80 of 88 movers found)." in out
+    (tmp_path / "setup-line.json").write_text(json.dumps({**line, "rows": line["rows"][:1]}))
+    with pytest.raises(SystemExit, match="different checkpoints"):
+        mod.render("<!-- BEGIN table:network-glance -->\n<!-- END table:network-glance -->\n", tmp_path)

@@ -10,6 +10,7 @@ from typing import Any
 import pytest
 from training_fixtures import torch_one_thread  # noqa: F401 (autouse fixture)
 
+from sgmos_tools import get_sensor
 from sgmos_tools.models.checkpoint import load_checkpoint
 from sgmos_tools.pipelines.evaluate import evaluate_predictions
 from sgmos_tools.pipelines.preprocess import preprocess_input
@@ -21,14 +22,14 @@ from sgmos_tools.training.simdata import simulated_store
 # docs/network.md. Both figures are deterministic on one machine; the tolerance allows for float rounding
 # between machines; a change of the simulator's towns, traffic or beam tables would move them more and must update
 # docs/network.md. (1) Seed 7 fired by the HDL-64E beam table, scans 0..7, as `simulate --sensor hdl64e-beams` and
-# `preprocess --sensor hdl64-512 --poses dataset --force` give them: moving IoU 86.9 % (the checkpoint before the
-# free-space input: 20.9 %). (2) Seed 21 grid-fired (hdl64-512, the old simulator mode), scans 0..11: 82.9 % (before:
+# `preprocess --sensor hdl64-512 --poses dataset --force` give them: moving IoU 88.3 % (the checkpoint before the
+# free-space input: 20.9 %). (2) Seed 21 grid-fired (hdl64-512, the old simulator mode), scans 0..11: 82.0 % (before:
 # 51.0 %).
-FIRED_SENSOR, FIRED_SEED, FIRED_FRAMES, FIRED_IOU = "hdl64e-beams", 7, 8, 0.869
+FIRED_SENSOR, FIRED_SEED, FIRED_FRAMES, FIRED_IOU = "hdl64e-beams", 7, 8, 0.883
 HELD_OUT_SEED, FRAMES = 21, 12
-STATED_IOU = 0.829
+STATED_IOU = 0.820
 HELD_OUT_SENSOR = "vlp16-beams"
-SELF_PAIRED_SHARE = 0.1  # measured 0.030 (2,643 of 87,746 calls); the previous checkpoint 1.08 (64,816 of 60,109)
+SELF_PAIRED_SHARE = 0.1  # measured 0.032 (2,790 of 86,138 calls); the checkpoint before the free-space input 1.08
 
 
 def test_demo_checkpoint_is_small_and_describes_itself() -> None:
@@ -42,8 +43,10 @@ def test_demo_checkpoint_is_small_and_describes_itself() -> None:
     sim = meta["provenance"]["simulated"]
     for seed in (HELD_OUT_SEED, FIRED_SEED):
         assert seed not in sim["train_seeds"] and sim["val_seed"] != seed
-    assert len(sim["fired"]) >= 3 and all(name.endswith("-beams") for name in sim["fired"])
-    assert HELD_OUT_SENSOR not in sim["fired"]
+    fired = [get_sensor(name) for name in sim["fired"]]  # published tables, some thinned to every k-th beam
+    assert len(fired) >= 3 and all(s.beams is not None and s.projection == "beams" for s in fired)
+    held_out = get_sensor(HELD_OUT_SENSOR).beams
+    assert HELD_OUT_SENSOR not in sim["fired"] and all(s.beams != held_out for s in fired)
 
 
 @pytest.fixture(scope="module")
@@ -79,8 +82,8 @@ def test_segment_then_evaluate_on_a_held_out_sequence(tmp_path: Path) -> None:
 
 def test_static_world_figure_of_the_demo_checkpoint(tmp_path: Path) -> None:
     # issue 24's static-world check, as docs/network.md reports it: seed 21 with every actor frozen (nothing moves),
-    # grid-fired hdl64-512, scans 0..7. Measured for the shipped checkpoint: 0.377 % of the 253,507 points and
-    # 1.20 % of the 55,251 parked-car points called moving (the issue's targets: 0.5 % and 5 %); the checkpoint
+    # grid-fired hdl64-512, scans 0..7. Measured for the shipped checkpoint: 0.368 % of the 253,507 points and
+    # 1.03 % of the 55,251 parked-car points called moving (the issue's targets: 0.5 % and 5 %); the checkpoint
     # before the free-space input called 6.17 % and 22.8 %.
     from sgmos_tools.evaluation.by_class import ClassCounts
     from sgmos_tools.store.predictions import read_prediction
@@ -92,8 +95,8 @@ def test_static_world_figure_of_the_demo_checkpoint(tmp_path: Path) -> None:
         counts.add(read_prediction(tmp_path / "pred", store.names[i], expected=store.num_points(i)), store.labels(i))
     d = counts.as_dict()
     assert d["static_points"] == pytest.approx(253_507, rel=0.01)
-    assert d["share"] == pytest.approx(0.00377, abs=0.0005)
-    assert d["parked_car_share"] == pytest.approx(0.0120, abs=0.003)
+    assert d["share"] == pytest.approx(0.00368, abs=0.0005)
+    assert d["parked_car_share"] == pytest.approx(0.0103, abs=0.003)
 
 
 def test_demo_compares_the_scans_rather_than_labelling_by_class(fired_store: Any) -> None:
@@ -131,22 +134,25 @@ def test_demo_compares_the_scans_rather_than_labelling_by_class(fired_store: Any
     assert tp_alone < SELF_PAIRED_SHARE * tp
 
 
-def test_demo_on_real_kitti_frame_0_with_kiss_icp_poses(kitti_seq: Path, tmp_path: Path) -> None:
+@pytest.mark.parametrize(("poses", "false_positives"), [("kiss-icp", (200, 360)), ("dataset", (2700, 3700))])
+def test_demo_on_real_kitti_frame_0(kitti_seq: Path, tmp_path: Path, poses: str, false_positives: tuple) -> None:
     # issue 24's real-data figure, as benchmarks/static_world.py reports it: the six real KITTI 00 scans preprocessed
-    # into the demo's image with KISS-ICP poses; frame 0 (its next scans as adjacent ones) has a labelled
-    # motorcyclist of 88 points. Measured: all 88 found, 86 labelled static points called moving (with KITTI's own
-    # poses 4,830, which the issue's 1,000 does not allow; the checkpoint before: 29,175 and 81 found).
+    # into the demo's image with KISS-ICP's poses and with KITTI's own (GPS/INS); frame 0 (its next scans as adjacent
+    # ones) has a labelled motorcyclist of 88 points. Measured: all 88 found, with 278 labelled static points called
+    # moving (KISS-ICP) and 3,206 (KITTI's poses, which the issue's 1,000 does not allow); the checkpoint before the
+    # pose-error training 86 and 4,830, the one before the free-space input 29,175 and 30,121 with 81 found.
     import numpy as np
 
     from sgmos_tools.io.kitti import read_label
     from sgmos_tools.labels import MOS_MOVING, to_mos
     from sgmos_tools.store.predictions import read_prediction
 
-    (res,) = preprocess_input(kitti_seq, tmp_path / "store", sensor="hdl64-512", poses="kiss-icp", force=True)
+    (res,) = preprocess_input(kitti_seq, tmp_path / "store", sensor="hdl64-512", poses=poses, force=True)
     segment_store(res.store, tmp_path / "pred", model_path="demo", device="cpu", batch=2)
     raw = read_label(kitti_seq / "labels" / "000000.label")
     called = to_mos(read_prediction(tmp_path / "pred", res.store.names[0], expected=raw.size)) == MOS_MOVING
     gt = to_mos(raw)
     assert np.count_nonzero(gt == MOS_MOVING) == 88
     assert np.count_nonzero(called & (gt == MOS_MOVING)) >= 86
-    assert 40 <= np.count_nonzero(called & (gt != MOS_MOVING) & ((raw & 0xFFFF) > 0)) <= 150
+    low, high = false_positives
+    assert low <= np.count_nonzero(called & (gt != MOS_MOVING) & ((raw & 0xFFFF) > 0)) <= high
