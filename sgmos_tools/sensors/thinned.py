@@ -5,11 +5,13 @@ of the 64-channel array in the same way)."""
 from __future__ import annotations
 
 import re
+from typing import TypeVar
 
 from ..errors import ConfigError
 from .beam_table import BeamTable
 from .model import Sensor
 
+T = TypeVar("T", int, float)
 THIN_NAME = re.compile(r"^(?P<base>.+)-thin(?P<step>[0-9]+)$")
 
 
@@ -21,7 +23,10 @@ def thin_table(table: BeamTable, step: int) -> BeamTable:
     rows = list(range(0, table.beams, step))
     if len(rows) < 2:
         raise ConfigError(f"beam table thinning: every {step}th of {table.beams} beams leaves fewer than 2")
-    pick = lambda vals: tuple(vals[r] for r in rows) if vals else ()  # noqa: E731
+
+    def pick(vals: tuple[T, ...]) -> tuple[T, ...]:
+        return tuple(vals[r] for r in rows) if vals else ()
+
     ring_to_row: tuple[int, ...] = ()
     if table.ring_to_row:
         new_row = {old: new for new, old in enumerate(rows)}

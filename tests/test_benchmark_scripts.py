@@ -1,10 +1,11 @@
-"""benchmarks/setup_line.py measures the README's set-up line itself: it must find that line's commands, and swap
-in another checkpoint without touching the rest."""
+"""The benchmark scripts' own parsing: setup_line.py must find the README's set-up line and swap in another
+checkpoint without touching the rest; train_demo.py's training specs name sensor, seed, actors and pose error."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
 from bench_scripts import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -35,3 +36,13 @@ def test_the_repository_readme_line_runs_the_demo_and_evaluates() -> None:
     run = next(c for c in cmds if c[1] == "run")
     assert run[run.index("--model") + 1] == "demo"
     assert cmds[-1][1] == "evaluate"
+
+
+def test_train_demo_specs_name_sensor_seed_actors_and_pose_error() -> None:
+    parse = load_script("train_demo").parse_spec
+    assert parse("hdl64e-beams:1") == ("hdl64e-beams", 1, "scripted", False)
+    assert parse("os1-64-beams-thin4:24:mixed:noisy") == ("os1-64-beams-thin4", 24, "mixed", True)
+    assert parse("vlp32c-beams:20:noisy") == ("vlp32c-beams", 20, "scripted", True)
+    for bad in ("hdl64e-beams", "hdl64e-beams:x", "hdl64e-beams:1:parked", "hdl64e-beams:1:mixed:noisy:noisy"):
+        with pytest.raises(SystemExit, match="expected SENSOR:SEED"):
+            parse(bad)
