@@ -58,6 +58,16 @@ def segment(
     save_prob: Annotated[
         bool, typer.Option("--save-prob", help="Also write NNNNNN.prob.npy, the moving probability of every point.")
     ] = False,
+    refine_poses: Annotated[
+        bool,
+        typer.Option(
+            "--refine-poses/--no-refine-poses",
+            help=(
+                "Network: refine each scan-to-scan pose by point-to-plane ICP before comparing the scans, as the "
+                "geometric method does (real poses, KITTI's included, are off by more than the network tolerates)."
+            ),
+        ),
+    ] = True,
     force: ForceOpt = False,
     quiet: QuietOpt = False,
     executor: ExecutorOpt = "serial",
@@ -96,6 +106,7 @@ def segment(
             executor=ex,
             chunk=chunk,
             threads=threads,
+            refine_poses=refine_poses,
         )
     if r.repaired:
         stderr_console().print(

@@ -74,9 +74,11 @@ def network_tasks(
     force: bool = False,
     save_prob: bool = False,
     chunk: int | None = None,
+    refine_poses: bool = True,
 ) -> tuple[Path, list[int], list[Task]]:
     """Check the checkpoint against the store and prepare the predictions folder (here, once); then one GPU task
-    per ``chunk`` scans still to predict. Returns (folder, scans already done, tasks)."""
+    per ``chunk`` scans still to predict. Returns (folder, scans already done, tasks). ``refine_poses``: the
+    network compares the scans through poses refined per pair (`detect.pairs`), as the geometric method does."""
     from sgmos_tools.models.checkpoint import file_sha256, load_checkpoint
     from sgmos_tools.training.demo import resolve_model
 
@@ -88,13 +90,14 @@ def network_tasks(
     out = Path(out_dir) if out_dir is not None else store.predictions_dir
     params = network_meta(store, meta, file_sha256(model_path))
     params["save_prob"] = bool(save_prob)
+    params["refine_poses"] = bool(refine_poses)
     prepare_predictions_dir(out, params, force=force, store=store)
     todo = [t for t, name in enumerate(store.names) if not is_predicted(out, name)]
     pending = set(todo)
     done = [t for t in range(len(store)) if t not in pending]
     size = len(todo) if chunk is None else chunk
     parts = [todo[i : i + max(size, 1)] for i in range(0, len(todo), max(size, 1))]
-    kw = {"device": device, "batch": batch, "workers": workers, "save_prob": save_prob}
+    kw = {"device": device, "batch": batch, "workers": workers, "save_prob": save_prob, "refine_poses": refine_poses}
     tasks = [
         Task(
             f"segment {store.root.name} {p[0]}:{p[-1] + 1}",
@@ -119,6 +122,7 @@ def predict_scans(
     workers: int = 0,
     save_prob: bool = False,
     progress: Progress | None = None,
+    refine_poses: bool = True,
 ) -> tuple[int, int, int]:
     """The task: predict ``scans`` of ``store`` into ``out`` (prepared already); (moving points, points, 0)."""
     from sgmos_tools.models.checkpoint import load_checkpoint
@@ -133,7 +137,9 @@ def predict_scans(
     moving = total = 0
     discard_partial_predictions(out, (store.names[t] for t in scans))  # left by a killed try of this task
     with progress.task("segment (network)", total=len(scans)) as bar:
-        for p in predict_store(model, store, scans, device=dev, batch=batch, workers=workers):
+        for p in predict_store(
+            model, store, scans, device=dev, batch=batch, workers=workers, refine_poses=refine_poses
+        ):
             write_prediction(out, store.names[p.t], p.mos, p.moving_prob if save_prob else None)
             moving += int(np.count_nonzero(p.mos == MOS_MOVING))
             total += p.mos.size
@@ -154,6 +160,7 @@ def segment_store(
     save_prob: bool = False,
     executor: Executor | None = None,
     chunk: int | None = None,
+    refine_poses: bool = True,
 ) -> SegmentResult:
     """Run the SG-MOS checkpoint over every scan not yet predicted and write one .label per scan into ``out_dir``
     (default: the store's predictions/); with ``save_prob`` also NNNNNN.prob.npy (moving probability, float16).
@@ -166,7 +173,7 @@ def segment_store(
     with store_lock(writes_into(store.root, out_dir), "segment"):  # one writer at a time (readers are never blocked)
         out, done, tasks = network_tasks(store, out_dir, model_path=model_path, device=device, batch=batch,
                                          workers=workers, force=force, save_prob=save_prob,
-                                         chunk=default_chunk(executor, chunk))  # fmt: skip
+                                         chunk=default_chunk(executor, chunk), refine_poses=refine_poses)  # fmt: skip
         moving, total = predicted_counts(out, store, done)
         counts = executor.map(tasks, "segment (network)", progress)
         compact_records(out)
@@ -190,6 +197,7 @@ def segment(
     executor: Executor | None = None,
     chunk: int | None = None,
     threads: int = 0,
+    refine_poses: bool = True,
 ) -> SegmentResult:
     """Every method behind one call: network when a checkpoint is given (or asked for), else geometric (or
     dufomap when asked for). ``threads`` is DUFOMap's (0: every core; the network's torch threads are set by the
@@ -210,6 +218,7 @@ def segment(
             save_prob=save_prob,
             executor=executor,
             chunk=chunk,
+            refine_poses=refine_poses,
         )
     if method not in (METHOD_GEOMETRIC, METHOD_DUFOMAP):
         raise ConfigError(f"--method must be network, geometric or dufomap, got {method!r}")

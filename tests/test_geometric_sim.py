@@ -133,7 +133,7 @@ def test_scans_detected_at_once_in_threads_give_the_same_labels(sim_store):
     shared, alone = GeometricDetector(sim_store), GeometricDetector(sim_store)
     with ThreadPoolExecutor(2) as pool:
         got = list(pool.map(shared.detect, (12, 13)))
-    assert all((min(13, j), max(13, j)) in shared._pairs for j in neighbours(13, len(sim_store), shared.params))
+    assert all((min(13, j), max(13, j)) in shared.pairs._pairs for j in neighbours(13, len(sim_store), shared.params))
     for det, t in zip(got, (12, 13), strict=True):
         ref = alone.detect(t)
         np.testing.assert_array_equal(det.mos, ref.mos)

@@ -22,14 +22,14 @@ from sgmos_tools.training.simdata import simulated_store
 # docs/network.md. Both figures are deterministic on one machine; the tolerance allows for float rounding
 # between machines; a change of the simulator's towns, traffic or beam tables would move them more and must update
 # docs/network.md. (1) Seed 7 fired by the HDL-64E beam table, scans 0..7, as `simulate --sensor hdl64e-beams` and
-# `preprocess --sensor hdl64-512 --poses dataset --force` give them: moving IoU 88.3 % (the checkpoint before the
-# free-space input: 20.9 %). (2) Seed 21 grid-fired (hdl64-512, the old simulator mode), scans 0..11: 82.0 % (before:
+# `preprocess --sensor hdl64-512 --poses dataset --force` give them: moving IoU 88.2 % (the checkpoint before the
+# free-space input: 20.9 %). (2) Seed 21 grid-fired (hdl64-512, the old simulator mode), scans 0..11: 82.1 % (before:
 # 51.0 %).
-FIRED_SENSOR, FIRED_SEED, FIRED_FRAMES, FIRED_IOU = "hdl64e-beams", 7, 8, 0.883
+FIRED_SENSOR, FIRED_SEED, FIRED_FRAMES, FIRED_IOU = "hdl64e-beams", 7, 8, 0.882
 HELD_OUT_SEED, FRAMES = 21, 12
-STATED_IOU = 0.820
+STATED_IOU = 0.821
 HELD_OUT_SENSOR = "vlp16-beams"
-SELF_PAIRED_SHARE = 0.1  # measured 0.032 (2,790 of 86,138 calls); the checkpoint before the free-space input 1.08
+SELF_PAIRED_SHARE = 0.1  # measured 0.033 (2,832 of 86,144 calls); the checkpoint before the free-space input 1.08
 
 
 def test_demo_checkpoint_is_small_and_describes_itself() -> None:
@@ -82,8 +82,8 @@ def test_segment_then_evaluate_on_a_held_out_sequence(tmp_path: Path) -> None:
 
 def test_static_world_figure_of_the_demo_checkpoint(tmp_path: Path) -> None:
     # issue 24's static-world check, as docs/network.md reports it: seed 21 with every actor frozen (nothing moves),
-    # grid-fired hdl64-512, scans 0..7. Measured for the shipped checkpoint: 0.368 % of the 253,507 points and
-    # 1.03 % of the 55,251 parked-car points called moving (the issue's targets: 0.5 % and 5 %); the checkpoint
+    # grid-fired hdl64-512, scans 0..7. Measured for the shipped checkpoint: 0.365 % of the 253,507 points and
+    # 1.02 % of the 55,251 parked-car points called moving (the issue's targets: 0.5 % and 5 %); the checkpoint
     # before the free-space input called 6.17 % and 22.8 %.
     from sgmos_tools.evaluation.by_class import ClassCounts
     from sgmos_tools.store.predictions import read_prediction
@@ -95,8 +95,8 @@ def test_static_world_figure_of_the_demo_checkpoint(tmp_path: Path) -> None:
         counts.add(read_prediction(tmp_path / "pred", store.names[i], expected=store.num_points(i)), store.labels(i))
     d = counts.as_dict()
     assert d["static_points"] == pytest.approx(253_507, rel=0.01)
-    assert d["share"] == pytest.approx(0.00368, abs=0.0005)
-    assert d["parked_car_share"] == pytest.approx(0.0103, abs=0.003)
+    assert d["share"] == pytest.approx(0.00365, abs=0.0005)
+    assert d["parked_car_share"] == pytest.approx(0.0102, abs=0.003)
 
 
 def test_demo_compares_the_scans_rather_than_labelling_by_class(fired_store: Any) -> None:
@@ -134,13 +134,19 @@ def test_demo_compares_the_scans_rather_than_labelling_by_class(fired_store: Any
     assert tp_alone < SELF_PAIRED_SHARE * tp
 
 
-@pytest.mark.parametrize(("poses", "false_positives"), [("kiss-icp", (200, 360)), ("dataset", (2700, 3700))])
-def test_demo_on_real_kitti_frame_0(kitti_seq: Path, tmp_path: Path, poses: str, false_positives: tuple) -> None:
+@pytest.mark.parametrize(
+    ("poses", "refine", "false_positives"),
+    [("kiss-icp", True, (10, 60)), ("dataset", True, (10, 60)), ("dataset", False, (2700, 3700))],
+)
+def test_demo_on_real_kitti_frame_0(
+    kitti_seq: Path, tmp_path: Path, poses: str, refine: bool, false_positives: tuple
+) -> None:
     # issue 24's real-data figure, as benchmarks/static_world.py reports it: the six real KITTI 00 scans preprocessed
     # into the demo's image with KISS-ICP's poses and with KITTI's own (GPS/INS); frame 0 (its next scans as adjacent
-    # ones) has a labelled motorcyclist of 88 points. Measured: all 88 found, with 278 labelled static points called
-    # moving (KISS-ICP) and 3,206 (KITTI's poses, which the issue's 1,000 does not allow); the checkpoint before the
-    # pose-error training 86 and 4,830, the one before the free-space input 29,175 and 30,121 with 81 found.
+    # ones) has a labelled motorcyclist of 88 points. Measured, with the scan-to-scan poses refined (segment's
+    # default): all 88 found and 27 labelled static points called moving, with either poses. Without refinement,
+    # KITTI's poses give 3,206 (KITTI's relative poses are off the scans by about 16 cm and 0.13 deg per scan here)
+    # and KISS-ICP's 278; the checkpoint before the free-space input called 29,175 and 30,121 with 81 found.
     import numpy as np
 
     from sgmos_tools.io.kitti import read_label
@@ -148,7 +154,7 @@ def test_demo_on_real_kitti_frame_0(kitti_seq: Path, tmp_path: Path, poses: str,
     from sgmos_tools.store.predictions import read_prediction
 
     (res,) = preprocess_input(kitti_seq, tmp_path / "store", sensor="hdl64-512", poses=poses, force=True)
-    segment_store(res.store, tmp_path / "pred", model_path="demo", device="cpu", batch=2)
+    segment_store(res.store, tmp_path / "pred", model_path="demo", device="cpu", batch=2, refine_poses=refine)
     raw = read_label(kitti_seq / "labels" / "000000.label")
     called = to_mos(read_prediction(tmp_path / "pred", res.store.names[0], expected=raw.size)) == MOS_MOVING
     gt = to_mos(raw)

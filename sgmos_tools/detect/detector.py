@@ -15,16 +15,13 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ..errors import ConfigError
-from ..geometry import invert, relative_pose
 from ..labels import MOS_MOVING, MOS_STATIC
-from ..sensors.model import Sensor
 from ..store.reader import SequenceStore
 from .firing import column_frames
 from .grow import grow_3d, grow_region
 from .normals import point_geometry, range_image_normals
+from .pairs import PairPoses
 from .params import GeometricParams, neighbours
-from .refine import coarse_image, refine_pose
-from .sample import pixel_order
 from .visibility import FREE, HIT, classify, count_states
 
 
@@ -82,10 +79,10 @@ class GeometricDetector:
         # every scan within +-far of the target is reused by the next targets: keep them all, no more
         cache = cache if cache is not None else 2 * max(self.params.far, self.params.near) + 3
         self._cache: OrderedDict[int, np.ndarray] = OrderedDict()
-        self._coarse: OrderedDict[int, tuple[np.ndarray, np.ndarray, Sensor]] = OrderedDict()
         self._cache_size = max(cache, 1)
-        self._pairs: OrderedDict[tuple[int, int], np.ndarray] = OrderedDict()  # (a, b), a < b -> refined T_b<-a
-        self._samples: OrderedDict[int, np.ndarray] = OrderedDict()
+        p = self.params  # scan-to-scan poses, refined once per pair (the network reads the same ones)
+        self.pairs = PairPoses(store, refine=p.refine_poses, points=p.refine_points, ego_range=p.ego_range,
+                               cache=self._cache_size)  # fmt: skip
         self._firing: OrderedDict[int, tuple[np.ndarray, np.ndarray]] = OrderedDict()
         self._lock = threading.Lock()  # `detect` of several scans may run at once, in threads, on one detector
 
@@ -105,31 +102,9 @@ class GeometricDetector:
             while len(cache) > size:
                 cache.popitem(last=False)
 
-    def coarse(self, i: int) -> tuple[np.ndarray, np.ndarray, Sensor]:
-        """Scan i's coarse range image, its normals and sensor, for pose refinement (LRU cache)."""
-        hit = self._cached(self._coarse, i)
-        if hit is None:
-            img, sensor = coarse_image(self.store.range_image(i, mmap=True), self.store.sensor)
-            hit = (img, range_image_normals(img), sensor)
-            self._keep(self._coarse, i, hit, self._cache_size)
-        return hit
-
     def relative(self, t: int, j: int) -> np.ndarray:
-        """T_j<-t from the store's poses, refined once per pair when asked.
-
-        A pair is always refined the same way round (the earlier scan's points against the later scan's image),
-        so labels do not depend on the order scans are processed in (a resumed run gives the same bytes).
-        """
-        if not self.params.refine_poses:
-            return relative_pose(self.store.pose(j), self.store.pose(t))
-        a, b = min(t, j), max(t, j)
-        T_ba = self._cached(self._pairs, (a, b))
-        if T_ba is None:
-            img, normals, sensor = self.coarse(b)
-            T_ba, _ = refine_pose(self.sample(a), relative_pose(self.store.pose(b), self.store.pose(a)), img,
-                                  normals, sensor)  # fmt: skip
-            self._keep(self._pairs, (a, b), T_ba, 64 * self._cache_size)  # the oldest pairs of a long sequence go
-        return T_ba if t == a else invert(T_ba)
+        """T_j<-t from the store's poses, refined once per pair when asked (`PairPoses.relative`)."""
+        return self.pairs.relative(t, j)
 
     def _points(self, t: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(xyz float64, row, col) of scan t's points."""
@@ -149,23 +124,11 @@ class GeometricDetector:
         return xyz, row, col, image, r, self._active(row, r), normal_img, normals
 
     def sample(self, i: int, inputs: tuple[np.ndarray, ...] | None = None) -> np.ndarray:
-        """An evenly spread subset of scan i's points (inside the image, beyond the ego range) for refinement;
-        ``inputs``: scan i's `_scan_inputs` when already read (its ranges are numpy's norm to the last bit)."""
-        hit = self._cached(self._samples, i)
-        if hit is None:
-            if inputs is not None:
-                xyz, row, col, _, r, active = inputs[:6]
-            else:  # no normals needed here
-                xyz, row, col = self._points(i)
-                r = np.linalg.norm(xyz, axis=1)
-                active = self._active(row, r)
-            idx = np.flatnonzero(active)
-            # taken in pixel order (then range), not file order, so a shuffled scan refines to the same pose
-            idx = idx[pixel_order(row[idx], col[idx], r[idx], self.store.sensor.H, self.store.sensor.W)]
-            step = max(1, idx.size // max(self.params.refine_points, 1))
-            hit = xyz[idx[::step]]
-            self._keep(self._samples, i, hit, self._cache_size)
-        return hit
+        """Scan i's refinement sample (`PairPoses.sample`); ``inputs``: its `_scan_inputs` when already read."""
+        if inputs is None:
+            return self.pairs.sample(i)
+        xyz, row, col, _, r = inputs[:5]
+        return self.pairs.sample(i, (xyz, row, col, r))
 
     def ranges(self, i: int) -> np.ndarray:
         """(H, W) float32 ranges of scan i (-1 empty), from a small LRU cache."""

@@ -13,6 +13,7 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset
 
+from ..detect.pairs import PairPoses
 from ..labels import MOS_MOVING, MOS_STATIC
 from ..store.reader import SequenceStore
 from ..store.residuals import cached_residuals, read_residuals
@@ -21,17 +22,33 @@ from ..store.windows import previous_index, scan_inputs
 
 class ScanInputs(Dataset):
     """(t, ranges, poses, scans, residuals) of chosen scans of a store, for a DataLoader that prefetches while the
-    network runs; ``residuals`` n > 0 reads n cached residual images per scan (else an empty tensor)."""
+    network runs; ``residuals`` n > 0 reads n cached residual images per scan (else an empty tensor);
+    ``refine_poses``: the scan-to-scan poses refined per pair as the geometric method refines them
+    (`detect.pairs.PairPoses`: real poses are off by more than the network tolerates)."""
 
-    def __init__(self, store: SequenceStore, indices: Sequence[int], n_scans: int, residuals: int = 0) -> None:
+    def __init__(
+        self, store: SequenceStore, indices: Sequence[int], n_scans: int, residuals: int = 0, refine_poses: bool = False
+    ) -> None:
         self.store, self.indices, self.n_scans, self.residuals = store, list(indices), n_scans, residuals
+        self.refine_poses = refine_poses
+        self._pairs: PairPoses | None = None  # made where it is used (a DataLoader worker), never pickled
+
+    def __getstate__(self) -> dict:
+        return {**self.__dict__, "_pairs": None}
 
     def __len__(self) -> int:
         return len(self.indices)
 
+    def pairs(self) -> PairPoses | None:
+        """The refined scan-to-scan poses (None when not refining)."""
+        if self.refine_poses and self._pairs is None:
+            self._pairs = PairPoses(self.store, cache=2 * self.n_scans + 2)
+        return self._pairs
+
     def __getitem__(self, i: int) -> tuple[int, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         t = self.indices[i]
-        ranges, poses = scan_inputs(self.store, t, self.n_scans)
+        pairs = self.pairs()
+        ranges, poses = scan_inputs(self.store, t, self.n_scans, None if pairs is None else pairs.relative)
         scans = torch.tensor([previous_index(t, k, len(self.store)) for k in range(self.n_scans)], dtype=torch.int64)
         res = read_residuals(self.store, t, self.residuals) if self.residuals else np.zeros(0, dtype=np.float32)
         return (
@@ -143,6 +160,7 @@ def predict_store(
     use_cache: bool = True,
     compiled_vote: bool = True,
     compiled_asa: bool = True,
+    refine_poses: bool = True,
 ) -> Iterator[PointPrediction]:
     """Yield the per-point prediction of each chosen scan (all by default), in order, in batches of ``batch``.
 
@@ -150,15 +168,20 @@ def predict_store(
     take it as a previous scan (for consecutive scans about 1 / n_scans of the semantic work). With ``use_cache``
     a variant with residual inputs reads them from the store's cache when it covers them (same numbers).
     ``compiled_vote`` / ``compiled_asa``: the compiled CPU forms of the kNN vote and of ASA (same classes, same
-    features; False: the torch forms, the path before they existed).
+    features; False: the torch forms, the path before they existed). ``refine_poses``: each scan-to-scan pose
+    refined by point-to-plane ICP first, as the geometric method does (uniform range images only; a store in the
+    beams mode keeps its poses).
     """
     device = torch.device(device)
     n_scans = int(getattr(model, "n_scans", 2))
     idx = list(range(len(store))) if indices is None else list(indices)
     if not idx:
         return
+    refine = refine_poses and store.sensor.projection == "uniform"
+    # cached residual images were made with the store's poses: with refined ones the model computes its own
+    residuals = residuals_to_read(model, store) if use_cache and not refine else 0
     loader = DataLoader(
-        ScanInputs(store, idx, n_scans, residuals_to_read(model, store) if use_cache else 0),
+        ScanInputs(store, idx, n_scans, residuals, refine_poses=refine),
         batch_size=max(1, batch),
         num_workers=workers,
         pin_memory=device.type == "cuda",
