@@ -1,5 +1,5 @@
-"""ms per scan of each SG-MOS stage (semantic, ASA, MOS, kNN), of one free-space image (the ``free`` input) and of an
-LMNet-style residual image, on real scans.
+"""ms per scan of each SG-MOS stage (semantic, ASA, MOS, kNN), of one free-space image (the ``free`` input), of
+segment's pose refinement (one pair, and the normals it needs) and of an LMNet-style residual image, on real scans.
 
 Uses frames 0 and 1 of the real KITTI scans in ../shared/data with their ground-truth relative pose, projected at
 64 x 512 and 64 x 2048 (the paper's size), the published width-32 SalsaNext modules (random weights: timing does
@@ -25,6 +25,9 @@ import numpy as np
 import torch
 
 from sgmos_tools import get_sensor, project
+from sgmos_tools.detect.normals import range_image_normals
+from sgmos_tools.detect.pairs import REFINE_POINTS
+from sgmos_tools.detect.refine import coarse_image, refine_pose
 from sgmos_tools.geometry import relative_pose
 from sgmos_tools.io.kitti import calib_tr, camera_to_lidar, read_bin, read_calib, read_poses
 from sgmos_tools.models.asa import asa, asa_targets
@@ -123,6 +126,14 @@ def bench_size(W: int, device: torch.device, warmup: int, repeats: int, width: i
     cur_range = proj[0].image[0]
     out["lmnet_residual_numpy_ms"] = timed(lambda: lmnet_residual(cur_range, pts[1], T10, sensor), torch.device("cpu"),
                                            warmup, repeats)  # fmt: skip
+    # segment's pose refinement (detect/pairs.py): per new scan, its coarse image's normals and one ICP per
+    # adjacent scan (the demo: 3); one pair here, on the CPU like segment
+    img1, s1 = coarse_image(proj[1].image, sensor)
+    normals1 = range_image_normals(img1)
+    sample0 = pts[0][:: max(1, len(pts[0]) // REFINE_POINTS), :3].astype(np.float64)
+    out["pose_refine_pair_ms"] = timed(lambda: refine_pose(sample0, T10, img1, normals1, s1), torch.device("cpu"),
+                                       warmup, repeats)  # fmt: skip
+    out["normals_ms"] = timed(lambda: range_image_normals(img1), torch.device("cpu"), warmup, repeats)
     out["semantic_runs_per_scan"] = 2
     return out
 
@@ -144,8 +155,8 @@ def main() -> None:
         for r in rows:
             print(json.dumps(r))
         return
-    keys = ["semantic_ms", "asa_ms", "asa_torch_ms", "free_space_ms", "mos_ms", "knn_ms", "knn_compiled_ms",
-            "network_total_ms", "lmnet_residual_numpy_ms"]  # fmt: skip
+    keys = ["semantic_ms", "asa_ms", "asa_torch_ms", "free_space_ms", "pose_refine_pair_ms", "normals_ms", "mos_ms",
+            "knn_ms", "knn_compiled_ms", "network_total_ms", "lmnet_residual_numpy_ms"]  # fmt: skip
     keys = [k for k in keys if all(k in r for r in rows)]  # the torch / compiled pairs exist on the CPU only
     head = f"device {device}, {args.threads} threads, width {args.net_width}, {args.repeats} runs"
     print(head + " (ms: best wall / median wall / best process CPU)")
