@@ -19,6 +19,7 @@ from ..labels import MOS_MOVING, MOS_STATIC
 from ..store.reader import SequenceStore
 from .firing import column_frames
 from .grow import grow_3d, grow_region
+from .lru import LockedLru
 from .normals import point_geometry, range_image_normals
 from .pairs import PairPoses
 from .params import GeometricParams, neighbours
@@ -63,7 +64,7 @@ class Evidence(NamedTuple):
     n_hit: np.ndarray
 
 
-class GeometricDetector:
+class GeometricDetector(LockedLru):
     """Runs the visibility test of every scan of ``store`` against its neighbours; caches query range images."""
 
     def __init__(
@@ -85,22 +86,6 @@ class GeometricDetector:
                                cache=self._cache_size)  # fmt: skip
         self._firing: OrderedDict[int, tuple[np.ndarray, np.ndarray]] = OrderedDict()
         self._lock = threading.Lock()  # `detect` of several scans may run at once, in threads, on one detector
-
-    def _cached(self, cache: OrderedDict, key: Any) -> Any:
-        """An LRU cache's entry (None when missing), marked as just used."""
-        with self._lock:
-            hit = cache.get(key)
-            if hit is not None:
-                cache.move_to_end(key)
-            return hit
-
-    def _keep(self, cache: OrderedDict, key: Any, value: Any, size: int) -> None:
-        """Put an entry into an LRU cache of ``size`` entries, dropping the oldest beyond it."""
-        with self._lock:
-            cache[key] = value
-            cache.move_to_end(key)
-            while len(cache) > size:
-                cache.popitem(last=False)
 
     def relative(self, t: int, j: int) -> np.ndarray:
         """T_j<-t from the store's poses, refined once per pair when asked (`PairPoses.relative`)."""

@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import threading
 from collections import OrderedDict
-from typing import Any
 
 import numpy as np
 
 from ..geometry import invert, relative_pose
 from ..sensors.model import Sensor
 from ..store.reader import SequenceStore
+from .lru import LockedLru
 from .normals import range_image_normals
 from .refine import coarse_image, refine_pose
 from .sample import pixel_order
@@ -24,7 +24,7 @@ REFINE_POINTS = 3000  # target points of a scan used to refine its pairs
 EGO_RANGE = 2.5  # points nearer than this (the vehicle itself) are not used
 
 
-class PairPoses:
+class PairPoses(LockedLru):
     """T_j<-t for scans t, j of ``store``, from its poses, refined once per pair when ``refine`` (LRU caches of
     ``cache`` scans; safe to call from several threads)."""
 
@@ -43,22 +43,6 @@ class PairPoses:
         self._pairs: OrderedDict[tuple[int, int], np.ndarray] = OrderedDict()  # (a, b), a < b -> refined T_b<-a
         self._samples: OrderedDict[int, np.ndarray] = OrderedDict()
         self._lock = threading.Lock()
-
-    def _cached(self, cache: OrderedDict, key: Any) -> Any:
-        """An LRU cache's entry (None when missing), marked as just used."""
-        with self._lock:
-            hit = cache.get(key)
-            if hit is not None:
-                cache.move_to_end(key)
-            return hit
-
-    def _keep(self, cache: OrderedDict, key: Any, value: Any, size: int) -> None:
-        """Put an entry into an LRU cache of ``size`` entries, dropping the oldest beyond it."""
-        with self._lock:
-            cache[key] = value
-            cache.move_to_end(key)
-            while len(cache) > size:
-                cache.popitem(last=False)
 
     def coarse(self, i: int) -> tuple[np.ndarray, np.ndarray, Sensor]:
         """Scan i's coarse range image, its normals and sensor, for pose refinement (LRU cache)."""
