@@ -73,6 +73,13 @@ def run(
     residuals: Annotated[
         int, typer.Option("--residuals", help="Preprocess also caches N LMNet residual images per scan.")
     ] = 0,
+    refine_poses: Annotated[
+        bool,
+        typer.Option(
+            "--refine-poses/--no-refine-poses",
+            help="Network: refine each scan-to-scan pose by point-to-plane ICP before comparing the scans.",
+        ),
+    ] = True,
     device: DeviceOpt = "auto",
     threads: ThreadsOpt = 1,
     workers: WorkersOpt = 0,
@@ -127,6 +134,7 @@ def run(
             executor=ex,
             chunk=chunk,
             method=method,
+            refine_poses=refine_poses,
         )
     if json_out:
         typer.echo(json.dumps(result.as_dict(), indent=1))

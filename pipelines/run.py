@@ -161,6 +161,7 @@ def _segment_tasks(
     geometric: dict[str, Any],
     chunk: int | None,
     method: str = "geometric",
+    refine_poses: bool = True,
 ) -> tuple[Path, int, list[Task]]:
     """(predictions folder, points of the scans an earlier run labelled, tasks) of one store."""
     if method == "dufomap":
@@ -176,7 +177,7 @@ def _segment_tasks(
     from .segment import network_tasks
 
     out, done, tasks = network_tasks(store, store.predictions_dir, model_path=model, device=device, batch=batch,
-                                     force=force, save_prob=True, chunk=chunk)  # fmt: skip
+                                     force=force, save_prob=True, chunk=chunk, refine_poses=refine_poses)  # fmt: skip
     return out, len(done), tasks
 
 
@@ -250,13 +251,15 @@ def run_all(
     executor: Executor | None = None,
     chunk: int | None = None,
     method: str | None = None,
+    refine_poses: bool = True,
 ) -> RunResult:
     """preprocess (projection + poses) -> segment -> build-map for every sequence of ``input`` into ``out``.
 
     Each stage is a list of tasks (preprocess and build-map one per sequence, segment one per ``chunk`` scans)
     that ``executor`` runs (default: here, in order); stages follow each other, so every task reads finished
     stores from the filesystem. ``method``: network, geometric or dufomap (default: network with a checkpoint,
-    else geometric).
+    else geometric). ``refine_poses``: the network compares the scans through poses refined per pair (as the
+    geometric method always does when its ``refine_poses`` parameter is on).
     """
     from .build_map import build_map
 
@@ -285,7 +288,8 @@ def run_all(
             held.enter_context(store_lock(s.root, "run (segment)"))
         plans = [
             _segment_tasks(s, model=None if model is None else Path(model), device=device, batch=batch,
-                           force=force, geometric=geometric or {}, chunk=chunk, method=method)
+                           force=force, geometric=geometric or {}, chunk=chunk, method=method,
+                           refine_poses=refine_poses)
             for s in stores
         ]  # fmt: skip
         all_tasks = [t for _, _, tasks in plans for t in tasks]

@@ -110,3 +110,13 @@ def test_run_warns_when_a_sequence_is_too_short_for_the_geometric_method(sim_seq
     assert "2 scan(s)" in w and "3 scans or more" in w
     enough = _run([str(sim_seq), "--out", str(tmp_path / "enough"), "--frames", "0:3", *args])
     assert not any("gets no moving labels" in w for w in enough["warnings"])
+
+
+@pytest.mark.parametrize(("flag", "want"), [([], True), (["--no-refine-poses"], False)])
+def test_run_with_the_network_refines_poses_unless_told_not_to(sim_seq, tmp_path, flag: list[str], want: bool):
+    out = tmp_path / "out"
+    args = [str(sim_seq), "--out", str(out), "--sensor", "hdl64-512", "--poses", "dataset", "--frames", "0:3"]
+    rep = _run([*args, "--model", "demo", "--device", "cpu", "--no-map", *flag])
+    assert rep["sequences"][0]["method"] == "network"
+    meta = json.loads((open_store(out / "store").predictions_dir / "meta.json").read_text())
+    assert meta["refine_poses"] is want
