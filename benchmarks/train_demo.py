@@ -29,7 +29,7 @@ import json
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 # Each town is driven as scripted and again with its actors frozen or mixed (sim/motion_modes.py): the same cars,
 # cyclists and pedestrians moving in one sequence and parked or standing in the next, so that class alone cannot
@@ -41,8 +41,17 @@ REPORT_SENSORS = ["hdl64e-beams", "vlp32c-beams", "os1-128-beams", "pandar40p-be
 SIM_MOVING = (252, 253, 254)  # the moving twins the simulator writes (car, bicyclist, person)
 
 
-def parse_spec(spec: str) -> tuple[str, int, str, bool]:
-    """``SENSOR:SEED[:ACTORS][:noisy]`` -> (sensor, seed, actors, noisy): actors 'scripted' (default), 'frozen' or
+class Spec(NamedTuple):
+    """One simulated sequence of the training, validation or report set."""
+
+    sensor: str  #: the fired sensor
+    seed: int  #: the town and its traffic
+    actors: str  #: scripted, frozen or mixed
+    noisy: bool  #: poses recorded with GPS/INS-like error
+
+
+def parse_spec(spec: str) -> Spec:
+    """``SENSOR:SEED[:ACTORS][:noisy]`` -> its `Spec`: actors 'scripted' (default), 'frozen' or
     'mixed'; ``noisy`` records the poses with KITTI-sized GPS/INS error (`simulate --pose-noise`), so that the
     scans are compared through poses as wrong as real ground truth while the labels stay exact."""
     from sgmos_tools.sim.motion_modes import ACTOR_MODES
@@ -56,7 +65,7 @@ def parse_spec(spec: str) -> tuple[str, int, str, bool]:
         raise SystemExit(
             f"error: {spec!r}: expected SENSOR:SEED[:{'|'.join(ACTOR_MODES)}][:noisy], e.g. hdl64e-beams:1:mixed"
         )
-    return parts[0], int(parts[1]), actors, noisy
+    return Spec(parts[0], int(parts[1]), actors, noisy)
 
 
 def fired_store(
@@ -107,12 +116,12 @@ def record_simulation(src: Path, dst: Path, args: argparse.Namespace) -> None:
     train = [parse_spec(s) for s in args.train]
     sim = {
         "sensor": args.sensor,
-        "fired": sorted({name for name, _, _, _ in train}),
+        "fired": sorted({t.sensor for t in train}),
         "train": list(args.train),
-        "train_seeds": sorted({seed for _, seed, _, _ in train}),
+        "train_seeds": sorted({t.seed for t in train}),
         "frames": args.frames,
         "val": args.val,
-        "val_seed": parse_spec(args.val)[1],
+        "val_seed": parse_spec(args.val).seed,
         "init": Path(args.init).name if args.init else None,
         "script": "benchmarks/train_demo.py",
     }
@@ -154,7 +163,7 @@ def report(args: argparse.Namespace, checkpoints: dict[str, Path]) -> dict[str, 
     from sgmos_tools.pipelines.segment import segment_store
     from sgmos_tools.store.predictions import read_prediction
 
-    trained = {parse_spec(s)[0] for s in args.train}
+    trained = {parse_spec(s).sensor for s in args.train}
     rows = []
     total = {label: ConfusionMOS() for label in checkpoints}  # every sensor's points together
     for fire in args.report_sensors:
@@ -214,7 +223,7 @@ def main() -> None:
     args = ap.parse_args()
     train_specs = [parse_spec(s) for s in args.train]
     val_spec = parse_spec(args.val)
-    held = set(args.report_seeds) & ({s for _, s, _, _ in train_specs} | {val_spec[1]})
+    held = set(args.report_seeds) & ({t.seed for t in train_specs} | {val_spec.seed})
     if held:
         raise SystemExit(f"error: report seeds {sorted(held)} are also training or validation seeds")
 
@@ -230,9 +239,10 @@ def main() -> None:
     t0 = time.perf_counter()
     result: dict[str, Any] = {"checkpoint": str(args.out), "sensor": args.sensor, "threads": args.threads}
     if not args.report_only:
-        stores = [fired_store(work, n, s, args.frames, args.sensor, m, z) for n, s, m, z in train_specs]
+        stores = [fired_store(work, t.sensor, t.seed, args.frames, args.sensor, t.actors, t.noisy) for t in train_specs]
         train_stores = [st.root for st in stores]
-        val = fired_store(work, *val_spec[:2], args.val_frames, args.sensor, *val_spec[2:])
+        val = fired_store(work, val_spec.sensor, val_spec.seed, args.val_frames, args.sensor, val_spec.actors,
+                          val_spec.noisy)  # fmt: skip
         t_data = time.perf_counter() - t0
         result["training_motion"] = motion_share(stores)
         print(json.dumps({"training_motion": result["training_motion"]}), flush=True)

@@ -17,11 +17,14 @@ from ..sensors.model import Sensor
 from ..store.reader import SequenceStore
 from .lru import LockedLru
 from .normals import range_image_normals
+from .params import GeometricParams
 from .refine import coarse_image, refine_pose
 from .sample import pixel_order
 
-REFINE_POINTS = 3000  # target points of a scan used to refine its pairs
-EGO_RANGE = 2.5  # points nearer than this (the vehicle itself) are not used
+# the geometric method's settings, so that both methods refine alike: target points of a scan used to refine its
+# pairs, and the range within which points (the vehicle itself) are not used
+REFINE_POINTS = GeometricParams.refine_points
+EGO_RANGE = GeometricParams.ego_range
 
 
 class PairPoses(LockedLru):
